@@ -1,0 +1,44 @@
+"""grasp-harness: do analytic four-fingertip grasps really hold? Plan, score, shake in MuJoCo.
+
+The public API is flat (``harness.load_object("box")``); names load lazily so that
+``import harness`` and ``harness --help`` stay fast.
+"""
+
+from __future__ import annotations
+
+import importlib
+
+__version__ = "0.1.0"
+
+_EXPORTS = {
+    # errors
+    "HarnessError": "harness.errors", "MeshError": "harness.errors",
+    "UnknownObjectError": "harness.errors", "GraspFileError": "harness.errors",
+    "ConfigError": "harness.errors", "PlannerError": "harness.errors",
+    "SimulationError": "harness.errors",
+    # objects and grasps
+    "load_object": "harness.objects", "ObjectModel": "harness.objects",
+    "SurfaceSamples": "harness.objects", "BUILTINS": "harness.objects",
+    "mesh_from_arrays": "harness.objects",
+    "GraspSet": "harness.grasps", "read_grasps": "harness.grasps",
+    "write_grasps": "harness.grasps",
+    # analytic metrics
+    "cone_edges": "harness.friction", "primitive_wrenches": "harness.wrench",
+    "score_grasps": "harness.metrics", "GraspScores": "harness.metrics",
+    "force_closure": "harness.metrics", "epsilon_l1": "harness.metrics",
+    "epsilon_linf": "harness.metrics", "gws_volume": "harness.metrics",
+}
+
+__all__ = sorted(_EXPORTS) + ["__version__"]
+
+
+def __getattr__(name: str):
+    if name in _EXPORTS:
+        value = getattr(importlib.import_module(_EXPORTS[name]), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'harness' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return __all__

@@ -1,0 +1,1 @@
+"""Sub-commands of the `harness` CLI, one module each (see harness/cli.py)."""

@@ -1,0 +1,185 @@
+"""GraspSet: batches of four-contact grasps, and their CSV form (the public contract).
+
+Columns (../shared/ARCHITECTURE.md): ``grasp_id, object, strategy, seed, s0..s3`` (surface
+sample indices, -1 when unknown), ``p0_x .. p3_z`` (contact points, m, object frame),
+``n0_x .. n3_z`` (outward unit normals), ``c_x, c_y, c_z`` (concurrent point, empty for
+non-concurrent planners).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from harness.errors import GraspFileError
+
+N_CONTACTS = 4
+UNIT_TOL = 1e-3  # |n| may differ from 1 by this much (CSV round-off), else refused
+
+POINT_COLUMNS = [f"p{i}_{a}" for i in range(N_CONTACTS) for a in "xyz"]
+NORMAL_COLUMNS = [f"n{i}_{a}" for i in range(N_CONTACTS) for a in "xyz"]
+INDEX_COLUMNS = [f"s{i}" for i in range(N_CONTACTS)]
+CONCURRENT_COLUMNS = ["c_x", "c_y", "c_z"]
+GRASP_COLUMNS = (["grasp_id", "object", "strategy", "seed"] + INDEX_COLUMNS + POINT_COLUMNS
+                 + NORMAL_COLUMNS + CONCURRENT_COLUMNS)
+REQUIRED_COLUMNS = POINT_COLUMNS + NORMAL_COLUMNS
+
+
+@dataclass(frozen=True, eq=False)
+class GraspSet:
+    """G four-contact grasps on one object.
+
+    indices:    (G, 4) int, surface-sample indices (-1 when unknown).
+    points:     (G, 4, 3) float, contact points, m, object frame.
+    normals:    (G, 4, 3) float, outward unit normals.
+    concurrent: (G, 3) float, concurrent point per grasp (NaN rows when there is none).
+    stats:      planner counters (candidates tried, pre-filter passes, time used, ...).
+    """
+
+    indices: np.ndarray
+    points: np.ndarray
+    normals: np.ndarray
+    concurrent: np.ndarray | None = None
+    object: str = ""
+    strategy: str = ""
+    seed: int | None = None
+    grasp_ids: np.ndarray | None = None
+    stats: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        pts = np.asarray(self.points, dtype=float).reshape(-1, N_CONTACTS, 3)
+        g = len(pts)
+        nrm = np.asarray(self.normals, dtype=float).reshape(g, N_CONTACTS, 3)
+        idx = np.asarray(self.indices, dtype=np.int64).reshape(g, N_CONTACTS)
+        con = (np.full((g, 3), np.nan) if self.concurrent is None
+               else np.asarray(self.concurrent, dtype=float).reshape(g, 3))
+        ids = (np.arange(g, dtype=np.int64) if self.grasp_ids is None
+               else np.asarray(self.grasp_ids, dtype=np.int64).reshape(g))
+        for name, arr in (("points", pts), ("normals", nrm), ("indices", idx),
+                          ("concurrent", con), ("grasp_ids", ids)):
+            arr = np.ascontiguousarray(arr)
+            arr.setflags(write=False)
+            object.__setattr__(self, name, arr)
+
+    def __len__(self) -> int:
+        return len(self.points)
+
+    @classmethod
+    def empty(cls, **kw) -> GraspSet:
+        return cls(np.zeros((0, 4), np.int64), np.zeros((0, 4, 3)), np.zeros((0, 4, 3)), **kw)
+
+    def subset(self, rows) -> GraspSet:
+        rows = np.asarray(rows)
+        return GraspSet(self.indices[rows], self.points[rows], self.normals[rows],
+                        self.concurrent[rows], self.object, self.strategy, self.seed,
+                        self.grasp_ids[rows], dict(self.stats))
+
+    def to_frame(self):
+        """The grasp table as a pandas DataFrame with the contract's columns, in order."""
+        import pandas as pd
+        g = len(self)
+        data: dict[str, object] = {
+            "grasp_id": self.grasp_ids, "object": [self.object] * g,
+            "strategy": [self.strategy] * g,
+            "seed": [self.seed if self.seed is not None else -1] * g,
+        }
+        for i, col in enumerate(INDEX_COLUMNS):
+            data[col] = self.indices[:, i]
+        data.update(dict(zip(POINT_COLUMNS, self.points.reshape(g, -1).T, strict=True)))
+        data.update(dict(zip(NORMAL_COLUMNS, self.normals.reshape(g, -1).T, strict=True)))
+        data.update(dict(zip(CONCURRENT_COLUMNS, self.concurrent.T, strict=True)))
+        return pd.DataFrame(data, columns=GRASP_COLUMNS)
+
+    @classmethod
+    def from_frame(cls, df, source: str = "grasp table") -> GraspSet:
+        """Validate and convert a DataFrame with the contract's columns."""
+        missing = [c for c in REQUIRED_COLUMNS if c not in df.columns]
+        if missing:
+            raise GraspFileError(f"{source}: missing column(s) {', '.join(missing)}; a grasp "
+                                 f"table needs {REQUIRED_COLUMNS[0]} .. {REQUIRED_COLUMNS[-1]}")
+        g = len(df)
+        pts = _numeric(df, POINT_COLUMNS, source).reshape(g, N_CONTACTS, 3)
+        nrm = _numeric(df, NORMAL_COLUMNS, source).reshape(g, N_CONTACTS, 3)
+        norms = np.linalg.norm(nrm, axis=2)
+        bad = np.argwhere(np.abs(norms - 1.0) > UNIT_TOL)
+        if len(bad):
+            r, k = bad[0]
+            raise GraspFileError(f"{source}: row {r + 1}, column n{k}_x..n{k}_z: normal has "
+                                 f"length {norms[r, k]:.6g}, expected a unit vector "
+                                 f"(tolerance {UNIT_TOL})")
+        nrm = nrm / norms[..., None]
+        idx = (_numeric(df, INDEX_COLUMNS, source).astype(np.int64)
+               if all(c in df.columns for c in INDEX_COLUMNS) else np.full((g, 4), -1))
+        con = (df[CONCURRENT_COLUMNS].apply(_to_float).to_numpy(float)
+               if all(c in df.columns for c in CONCURRENT_COLUMNS) else None)
+        ids = _numeric(df, ["grasp_id"], source).astype(np.int64)[:, 0] \
+            if "grasp_id" in df.columns else None
+        if ids is not None and len(np.unique(ids)) != len(ids):
+            raise GraspFileError(f"{source}: grasp_id values are not unique")
+
+        def first(col, default):
+            return df[col].iloc[0] if col in df.columns and g else default
+
+        seed = first("seed", None)
+        return cls(idx, pts, nrm, con, object=str(first("object", "")),
+                   strategy=str(first("strategy", "")),
+                   seed=None if seed is None or _isnan(seed) else int(seed), grasp_ids=ids)
+
+
+def _to_float(col):
+    import pandas as pd
+    return pd.to_numeric(col, errors="coerce")
+
+
+def _isnan(x) -> bool:
+    try:
+        return bool(np.isnan(float(x)))
+    except (TypeError, ValueError):
+        return False
+
+
+def _numeric(df, cols: list[str], source: str) -> np.ndarray:
+    import pandas as pd
+    out = np.empty((len(df), len(cols)))
+    for j, c in enumerate(cols):
+        vals = pd.to_numeric(df[c], errors="coerce").to_numpy(float)
+        bad = np.flatnonzero(~np.isfinite(vals))
+        if len(bad):
+            r = bad[0]
+            raise GraspFileError(f"{source}: row {r + 1}, column {c}: value {df[c].iloc[r]!r} "
+                                 "is not a finite number")
+        out[:, j] = vals
+    return out
+
+
+def read_grasps(path: str | Path) -> GraspSet:
+    """Read and validate a grasp CSV (rows are numbered from 1, after the header)."""
+    import pandas as pd
+    path = Path(path)
+    if not path.exists():
+        raise GraspFileError(f"grasp file not found: {path}")
+    try:
+        df = pd.read_csv(path)
+    except Exception as exc:
+        raise GraspFileError(f"cannot read grasp CSV {path}: {exc}") from exc
+    return GraspSet.from_frame(df, source=str(path))
+
+
+def write_csv_atomic(df, path: str | Path) -> None:
+    """Write a DataFrame as CSV via a temporary file and a rename (never half a file)."""
+    import os
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    df.to_csv(tmp, index=False, float_format="%.17g")
+    os.replace(tmp, path)
+
+
+def write_grasps(grasps: GraspSet, path: str | Path, extra=None) -> None:
+    """Write a grasp table; ``extra`` maps more column names to (G,) arrays (e.g. scores)."""
+    df = grasps.to_frame()
+    for k, v in (extra or {}).items():
+        df[k] = np.asarray(v)
+    write_csv_atomic(df, path)

@@ -1,0 +1,27 @@
+"""Test helpers shipped with the package (jaxlie's ``assert_arrays_close`` idea).
+
+A simulation that blew up produces NaN; ``numpy.testing.assert_allclose`` treats
+NaN == NaN as equal when both sides are NaN, so every comparison here first
+refuses non-finite values.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def assert_finite(*arrays: object) -> None:
+    """Fail if any array holds NaN or inf."""
+    for i, a in enumerate(arrays):
+        arr = np.asarray(a, dtype=float)
+        if not np.all(np.isfinite(arr)):
+            bad = np.argwhere(~np.isfinite(arr))
+            raise AssertionError(f"array {i} has {len(bad)} non-finite values, first at {bad[0]}")
+
+
+def assert_arrays_close(actual: object, expected: object, rtol: float = 1e-7,
+                        atol: float = 0.0) -> None:
+    """``assert_allclose`` that never lets a NaN or inf pass, on either side."""
+    assert_finite(actual, expected)
+    np.testing.assert_allclose(np.asarray(actual, float), np.asarray(expected, float),
+                               rtol=rtol, atol=atol)
