@@ -1,0 +1,38 @@
+"""`harness run CONFIG`: run an experiment sweep (resumable, local processes or Dask)."""
+
+from __future__ import annotations
+
+import sys
+
+
+def register(sub) -> None:
+    p = sub.add_parser("run", help="run an experiment sweep from a TOML config",
+                       description="Tasks = object x strategy x mu x repetition; results in "
+                                   "<sweep.output>/<sweep.name>/ (grasps.csv, trials.csv, "
+                                   "summary.csv, report.md, plots).")
+    p.add_argument("config", help="experiment TOML file (e.g. experiments/quickstart.toml)")
+    p.add_argument("--workers", type=int, default=None,
+                   help="worker processes (default: sweep.workers, 0 = one per core)")
+    p.add_argument("--executor", choices=("local", "dask"), default=None,
+                   help="override sweep.executor")
+    p.add_argument("--scheduler", default=None, metavar="ADDR",
+                   help="Dask scheduler address (tcp://host:8786); implies --executor dask")
+    p.add_argument("--resume", action="store_true",
+                   help="skip tasks already finished in the results folder")
+    p.add_argument("--output", default=None, metavar="DIR",
+                   help="results folder (default: <sweep.output>/<sweep.name>)")
+    p.add_argument("--no-report", action="store_true", help="skip report.md and plots")
+    p.add_argument("--quiet", action="store_true", help="no progress output")
+    p.set_defaults(handler=run)
+
+
+def run(args) -> int:
+    from harness.config import load_config
+    from harness.sweep import run_sweep
+    cfg = load_config(args.config)
+    res = run_sweep(cfg, out_dir=args.output, workers=args.workers, executor=args.executor,
+                    scheduler=args.scheduler, resume=args.resume, progress=not args.quiet,
+                    report=not args.no_report, command=["harness", *sys.argv[1:]])
+    print(f"{res.out_dir}: {res.tasks} tasks ({res.ran} run, {res.skipped} resumed, "
+          f"{res.failed} failed) in {res.wall_s:.1f}s; see {res.out_dir / 'report.md'}")
+    return 1 if res.failed else 0

@@ -1,0 +1,560 @@
+"""Experiment sweeps: config → tasks → executor (local processes | Dask) → results tables.
+
+A task is one (object, strategy, mu, repetition). It loads the object, samples its
+surface, plans, scores, shakes (CoACD parts come from the on-disk cache, filled once per
+object by the parent before any task is dispatched) and writes its rows to
+``<results>/tasks/<task_id>.grasps.csv`` and ``.trials.csv`` (temp file + rename), then a
+``<task_id>.json`` marker, last. A task counts as finished only when its marker exists, so
+a task killed mid-write leaves at most a temp file, which is ignored and overwritten.
+``--resume`` skips finished tasks (failed ones are retried); without it the old task files
+are removed first.
+
+Determinism: each task's randomness comes from ``SeedSequence(sweep.seed,
+spawn_key=<sha256 of the task identity>)`` (never Python's ``hash()``, which is salted per
+process), and the planner stops on its deterministic budget (``planner.max_iterations``
+/ ``max_grasps``; the time limit is only a safety cap, and a task that hits it is flagged
+with ``stopped_by = "time"`` in timings.csv and counted in summary.csv). The merged tables
+are sorted by task order (config order of objects, strategies, mu, repetitions), then
+``grasp_id`` / ``disturbance_id``, so grasps.csv, trials.csv and summary.csv are
+byte-identical whatever the executor, the worker count or the order tasks finish in.
+Wall-clock columns (planning, scoring, shaking times) change from run to run and live
+only in ``timings.csv``, which is not part of that promise.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import sys
+import time
+import traceback
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from harness.config import ExperimentConfig, to_toml, write_toml_atomic
+from harness.errors import ConfigError
+
+TASK_COLUMNS = ["task_id", "object", "strategy", "mu", "repetition"]
+TASKS_DIR = "tasks"
+BOOTSTRAP_SAMPLES = 1000
+PACKAGES = ("numpy", "scipy", "mujoco", "coacd", "trimesh", "pandas", "matplotlib", "dask",
+            "distributed", "grasp-harness")
+
+
+# ---------------------------------------------------------------------------------------
+# tasks and their seeds
+# ---------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Task:
+    """One unit of work: an object, a strategy, a mu (the sweep axis) and a repetition."""
+
+    index: int          # position in the enumeration (the merge order)
+    object: str         # as written in the config (built-in name or mesh path)
+    object_name: str    # the name in the tables (built-in name or the file's stem)
+    strategy: str
+    mu: float
+    repetition: int
+
+    @property
+    def task_id(self) -> str:
+        return f"{self.object_name}__{self.strategy}__mu{self.mu:g}__r{self.repetition:03d}"
+
+    @property
+    def identity(self) -> str:
+        return f"{self.object}|{self.strategy}|{self.mu!r}|{self.repetition}"
+
+    def seed_sequence(self, seed: int) -> np.random.SeedSequence:
+        """SeedSequence from the sweep seed and a stable hash of the task's identity."""
+        return np.random.SeedSequence(int(seed), spawn_key=stable_key(self.identity))
+
+
+def stable_key(text: str) -> tuple[int, ...]:
+    """Four 32-bit words of sha256(text): the same in every process and Python version."""
+    d = hashlib.sha256(text.encode()).digest()
+    return tuple(int.from_bytes(d[i:i + 4], "little") for i in range(0, 16, 4))
+
+
+def enumerate_tasks(cfg: ExperimentConfig) -> list[Task]:
+    """object × strategy × mu × repetition, in config order."""
+    tasks = []
+    for obj in cfg.objects.names:
+        name = Path(obj).stem
+        for strategy in cfg.planner.strategies:
+            for mu in cfg.friction.mu:
+                for rep in range(cfg.sweep.repetitions):
+                    tasks.append(Task(len(tasks), obj, name, strategy, float(mu), rep))
+    return tasks
+
+
+# ---------------------------------------------------------------------------------------
+# one task (runs in a worker process)
+# ---------------------------------------------------------------------------------------
+def task_paths(out_dir: Path, task: Task) -> dict[str, Path]:
+    base = Path(out_dir) / TASKS_DIR / task.task_id
+    return {"grasps": base.with_name(base.name + ".grasps.csv"),
+            "trials": base.with_name(base.name + ".trials.csv"),
+            "marker": base.with_name(base.name + ".json")}
+
+
+def _write_json_atomic(obj, path: Path) -> None:
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.write_text(json.dumps(obj, indent=1, sort_keys=True, default=_json_default) + "\n")
+    os.replace(tmp, path)
+
+
+def _json_default(o):
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    return str(o)
+
+
+def run_task(cfg: ExperimentConfig, task: Task, out_dir: str | Path) -> dict:
+    """Plan, score and shake one task; write its rows and marker; return the marker dict.
+
+    Never raises for a failing task: the error and its traceback go into the marker
+    (``status = "error"``) and the sweep goes on.
+    """
+    out_dir = Path(out_dir)
+    paths = task_paths(out_dir, task)
+    paths["marker"].parent.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    marker = {"task_id": task.task_id, "index": task.index, "config": cfg.identity(),
+              "object": task.object_name, "strategy": task.strategy, "mu": task.mu,
+              "repetition": task.repetition, "pid": os.getpid()}
+    try:
+        marker.update(_plan_score_shake(cfg, task, paths))
+        marker["status"] = "ok"
+    except Exception as exc:  # a failing task is recorded, the sweep goes on
+        marker.update(status="error", error=f"{type(exc).__name__}: {exc}",
+                      traceback=traceback.format_exc(limit=20))
+    marker["total_s"] = time.perf_counter() - t0
+    _write_json_atomic(marker, paths["marker"])
+    return marker
+
+
+def _plan_score_shake(cfg: ExperimentConfig, task: Task, paths: dict[str, Path]) -> dict:
+    import pandas as pd
+
+    from harness.grasps import write_csv_atomic
+    from harness.metrics import score_grasps
+    from harness.objects import load_object
+    from harness.planners import plan_grasps
+
+    mu_plan, mu_metric, mu_sim = cfg.friction.stage_mu(task.mu)
+    ss_sample, ss_plan, ss_shake = task.seed_sequence(cfg.sweep.seed).spawn(3)
+    obj = load_object(cfg.object_source(task.object), scale=cfg.objects.scale,
+                      density=cfg.objects.density)
+    samples = obj.surface_samples(cfg.planner.samples, cfg.planner.sample_method,
+                                  seed=int(ss_sample.generate_state(1)[0]))
+    pl = cfg.planner
+    t = time.perf_counter()
+    gs = plan_grasps(obj, samples, task.strategy, mu_plan, np.random.default_rng(ss_plan),
+                     time_limit_s=pl.time_limit_s, max_grasps=pl.max_grasps or None,
+                     max_iterations=pl.max_iterations, prefilter=pl.prefilter,
+                     cone_edges=cfg.friction.cone_edges, seed=cfg.sweep.seed)
+    plan_s = time.perf_counter() - t
+    t = time.perf_counter()
+    scores = score_grasps(gs.points, gs.normals, obj.center_mass, obj.rho, mu=mu_metric,
+                          cone_edges=cfg.friction.cone_edges)
+    score_s = time.perf_counter() - t
+
+    t = time.perf_counter()
+    if len(gs):
+        from harness.decomposition import decompose
+        from harness.shake import shake_grasps
+        parts = decompose(obj, cfg.coacd_params())
+        shake_cfg = cfg.shake_config(mu_sim, int(ss_shake.generate_state(1)[0]))
+        trials = shake_grasps(obj, gs, shake_cfg, decomposition=parts)
+    else:
+        trials = pd.DataFrame({"grasp_id": np.zeros(0, np.int64)})
+    shake_s = time.perf_counter() - t
+
+    task_cols = {"task_id": task.task_id, "object": task.object_name,
+                 "strategy": task.strategy, "mu": task.mu, "repetition": task.repetition}
+    grasps = gs.to_frame()
+    grasps = grasps.drop(columns=["object", "strategy"])
+    grasps["seed"] = cfg.sweep.seed
+    for i, (k, v) in enumerate(task_cols.items()):
+        grasps.insert(i, k, v)
+    cols = scores.to_columns()
+    cols["mu_metric"] = cols.pop("mu")
+    for k, v in cols.items():
+        grasps[k] = np.asarray(v)
+    grasps["mu_plan"] = mu_plan
+    grasps["mu_sim"] = mu_sim
+    # per-grasp simulation outcome: unstable trials count as not held (never dropped)
+    held = trials["held"].astype(bool) if "held" in trials else pd.Series(dtype=bool)
+    per = pd.DataFrame({"grasp_id": trials["grasp_id"], "held": held}).groupby("grasp_id")
+    n_trials = per["held"].size().reindex(grasps["grasp_id"], fill_value=0).to_numpy()
+    n_held = per["held"].sum().reindex(grasps["grasp_id"], fill_value=0).to_numpy()
+    grasps["trials"] = n_trials
+    grasps["trials_held"] = n_held
+    grasps["hold_rate"] = np.where(n_trials > 0, n_held / np.maximum(n_trials, 1), np.nan)
+    grasps["held_all"] = (n_trials > 0) & (n_held == n_trials)
+
+    trials = trials.copy()
+    for i, (k, v) in enumerate(task_cols.items()):
+        if k in trials.columns:
+            trials = trials.drop(columns=[k])
+        trials.insert(i, k, v)
+    sort = [c for c in ("grasp_id", "disturbance_id") if c in trials.columns]
+    trials = trials.sort_values(sort, kind="stable") if len(trials) else trials
+    write_csv_atomic(grasps.sort_values("grasp_id", kind="stable"), paths["grasps"])
+    write_csv_atomic(trials, paths["trials"])
+    st = dict(gs.stats)
+    return {"grasps": len(gs), "trials": len(trials), "plan_s": plan_s, "score_s": score_s,
+            "shake_s": shake_s, "candidates": st.get("candidates"),
+            "prefilter_passed": st.get("prefilter_passed"), "found": st.get("found"),
+            "stopped_by": st.get("stopped_by"), "planner_time_s": st.get("time_s")}
+
+
+def _execute(cfg: ExperimentConfig, task: Task, out_dir: str) -> dict:
+    """Top-level function the executors pickle (process pool and Dask)."""
+    return run_task(cfg, task, out_dir)
+
+
+# ---------------------------------------------------------------------------------------
+# progress: a bar with ETA on a terminal, plain log lines otherwise
+# ---------------------------------------------------------------------------------------
+def _fmt_s(s: float) -> str:
+    s = int(round(s))
+    return f"{s // 3600}h{s % 3600 // 60:02d}m" if s >= 3600 else \
+        f"{s // 60}m{s % 60:02d}s" if s >= 60 else f"{s}s"
+
+
+class Progress:
+    """Counts finished tasks; ETA = elapsed / finished-this-run × remaining."""
+
+    def __init__(self, total: int, skipped: int = 0, stream=None, enabled: bool = True):
+        self.total, self.done, self.failed = total, skipped, 0
+        self.started_with = skipped
+        self.stream = stream if stream is not None else sys.stderr
+        self.enabled = enabled
+        self.tty = enabled and hasattr(self.stream, "isatty") and self.stream.isatty()
+        self.t0 = time.monotonic()
+
+    def eta(self) -> str:
+        ran = self.done - self.started_with
+        if ran <= 0:
+            return "?"
+        return _fmt_s((time.monotonic() - self.t0) / ran * (self.total - self.done))
+
+    def update(self, marker: dict) -> None:
+        self.done += 1
+        ok = marker.get("status") == "ok"
+        self.failed += not ok
+        if not self.enabled:
+            return
+        elapsed = _fmt_s(time.monotonic() - self.t0)
+        fail = f", {self.failed} failed" if self.failed else ""
+        if self.tty:
+            width = 30
+            fill = int(width * self.done / max(self.total, 1))
+            self.stream.write(f"\r[{'#' * fill}{'.' * (width - fill)}] {self.done}/"
+                              f"{self.total} tasks{fail}  elapsed {elapsed}  ETA {self.eta()} ")
+            if self.done >= self.total:
+                self.stream.write("\n")
+        else:
+            what = "ok" if ok else f"FAILED ({marker.get('error', '?')})"
+            self.stream.write(f"harness run: [{self.done}/{self.total}] {marker['task_id']} "
+                              f"{what} {marker.get('total_s', 0):.1f}s, elapsed {elapsed}, "
+                              f"ETA {self.eta()}\n")
+        self.stream.flush()
+
+    def log(self, text: str) -> None:
+        if self.enabled:
+            if self.tty:
+                self.stream.write("\r\033[K")
+            self.stream.write(f"harness run: {text}\n")
+            self.stream.flush()
+
+
+# ---------------------------------------------------------------------------------------
+# executors
+# ---------------------------------------------------------------------------------------
+def default_workers() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not Linux
+        return os.cpu_count() or 1
+
+
+def _run_local(cfg, tasks, out_dir, workers, on_done) -> None:
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+    if workers == 1:  # in-process: no pickling, easy to debug, same code path per task
+        for t in tasks:
+            on_done(t, run_task(cfg, t, out_dir))
+        return
+    method = "forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn"
+    with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context(method)) as ex:
+        futs = {ex.submit(_execute, cfg, t, str(out_dir)): t for t in tasks}
+        for fut in as_completed(futs):
+            on_done(futs[fut], _result_or_error(fut, futs[fut]))
+
+
+def _run_dask(cfg, tasks, out_dir, workers, scheduler, on_done) -> None:
+    import logging
+
+    from distributed import Client, LocalCluster, as_completed
+    cluster = None
+    if scheduler:
+        client = Client(scheduler, timeout="30s")
+    else:
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                               dashboard_address=None, silence_logs=logging.ERROR)
+        client = Client(cluster)
+    try:
+        futs = [client.submit(_execute, cfg, t, str(out_dir), pure=False,
+                              key=f"harness-{t.task_id}-{os.getpid()}-{time.time_ns()}")
+                for t in tasks]
+        by_key = {f.key: t for f, t in zip(futs, tasks, strict=True)}
+        for fut in as_completed(futs):
+            on_done(by_key[fut.key], _result_or_error(fut, by_key[fut.key]))
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def _result_or_error(fut, task: Task) -> dict:
+    """The worker's marker, or an error marker when the worker itself died."""
+    try:
+        return fut.result()
+    except Exception as exc:
+        return {"task_id": task.task_id, "index": task.index, "status": "error",
+                "error": f"worker failed: {type(exc).__name__}: {exc}", "total_s": 0.0}
+
+
+# ---------------------------------------------------------------------------------------
+# the sweep
+# ---------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class SweepResult:
+    out_dir: Path
+    tasks: int
+    ran: int
+    skipped: int
+    failed: int
+    wall_s: float
+
+
+def finished_markers(out_dir: Path, tasks: list[Task]) -> dict[str, dict]:
+    """Markers of the tasks that finished (ok or error) in an earlier run."""
+    done = {}
+    for t in tasks:
+        p = task_paths(out_dir, t)
+        if p["marker"].is_file():
+            try:
+                done[t.task_id] = json.loads(p["marker"].read_text())
+            except (OSError, json.JSONDecodeError):
+                continue  # unreadable marker: run the task again
+    return done
+
+
+def run_sweep(cfg: ExperimentConfig, *, out_dir: str | Path | None = None,
+              workers: int | None = None, executor: str | None = None,
+              scheduler: str | None = None, resume: bool = False, progress: bool = True,
+              report: bool = True, command: list[str] | None = None) -> SweepResult:
+    """Run every task of ``cfg`` (skipping finished ones with ``resume``) and merge tables."""
+    import datetime
+    import shutil
+    out_dir = Path(out_dir) if out_dir is not None else cfg.results_dir
+    executor = executor or ("dask" if scheduler else cfg.sweep.executor)
+    scheduler = scheduler if scheduler is not None else cfg.sweep.scheduler
+    workers = workers or cfg.sweep.workers or default_workers()
+    if workers < 1:
+        raise ConfigError(f"--workers: {workers} is out of range; allowed: an integer >= 1")
+    if executor not in ("local", "dask"):
+        raise ConfigError(f"executor {executor!r} unknown; allowed: local | dask")
+    tasks = enumerate_tasks(cfg)
+    ident = cfg.identity()
+    tdir = out_dir / TASKS_DIR
+    if resume:
+        done = finished_markers(out_dir, tasks)
+        other = [m["task_id"] for m in done.values() if m.get("config") != ident]
+        if other:
+            raise ConfigError(f"--resume: {out_dir} holds results of a different config "
+                              f"(e.g. task {other[0]}); resume with the same config, or run "
+                              "without --resume to start over (or change sweep.name)")
+        done = {k: m for k, m in done.items() if m.get("status") == "ok"}  # retry errors
+    else:
+        done = {}
+        if tdir.exists():
+            shutil.rmtree(tdir)
+    tdir.mkdir(parents=True, exist_ok=True)
+    start = datetime.datetime.now(datetime.UTC)
+    t0 = time.perf_counter()
+    write_toml_atomic(to_toml(cfg, header=f"resolved config of sweep {cfg.sweep.name!r} "
+                                          f"(identity {ident})"), out_dir / "config.toml")
+    todo = [t for t in tasks if t.task_id not in done]
+    bar = Progress(len(tasks), skipped=len(tasks) - len(todo), enabled=progress)
+    if done:
+        bar.log(f"resuming: {len(done)} of {len(tasks)} tasks already finished")
+    if todo:
+        _prepare_decompositions(cfg, todo, bar)
+    markers = dict(done)
+
+    def on_done(task: Task, marker: dict) -> None:
+        markers[task.task_id] = marker
+        bar.update(marker)
+
+    if todo:
+        bar.log(f"{len(todo)} tasks on {executor} executor, {workers} worker(s)"
+                + (f", scheduler {scheduler}" if scheduler and executor == "dask" else ""))
+        if executor == "dask":
+            _run_dask(cfg, todo, out_dir, workers, scheduler, on_done)
+        else:
+            _run_local(cfg, todo, out_dir, min(workers, len(todo)), on_done)
+    merge_results(cfg, out_dir, tasks, markers)
+    wall = time.perf_counter() - t0
+    failed = sum(markers.get(t.task_id, {}).get("status") != "ok" for t in tasks)
+    write_provenance(cfg, out_dir, start=start, command=command, executor=executor,
+                     workers=workers, scheduler=scheduler, tasks=len(tasks), ran=len(todo),
+                     skipped=len(tasks) - len(todo), failed=failed, wall_s=wall)
+    if failed:
+        bar.log(f"{failed} task(s) failed: see {out_dir / 'task_errors.csv'}")
+    if report:
+        from harness.report import write_report
+        write_report(out_dir)
+    return SweepResult(out_dir, len(tasks), len(todo), len(tasks) - len(todo), failed, wall)
+
+
+def _prepare_decompositions(cfg: ExperimentConfig, tasks: list[Task], bar: Progress) -> None:
+    """Fill the CoACD cache once per object in the parent, so workers only read it."""
+    from harness.decomposition import decompose
+    from harness.objects import load_object
+    for name in dict.fromkeys(t.object for t in tasks):
+        try:
+            obj = load_object(cfg.object_source(name), scale=cfg.objects.scale,
+                              density=cfg.objects.density)
+            t = time.perf_counter()
+            d = decompose(obj, cfg.coacd_params())
+            if getattr(d, "origin", "") == "computed":
+                bar.log(f"decomposed {obj.name}: {d.n_parts} parts in "
+                        f"{time.perf_counter() - t:.1f}s (cached)")
+        except Exception as exc:  # the tasks of this object will record the error
+            bar.log(f"cannot prepare {name}: {type(exc).__name__}: {exc}")
+
+
+# ---------------------------------------------------------------------------------------
+# merging
+# ---------------------------------------------------------------------------------------
+def _read_csv(path: Path):
+    import pandas as pd
+    return pd.read_csv(path, float_precision="round_trip")
+
+
+def merge_results(cfg: ExperimentConfig, out_dir: Path, tasks: list[Task],
+                  markers: dict[str, dict]) -> None:
+    """grasps.csv, trials.csv, summary.csv, timings.csv and task_errors.csv, in task order."""
+    import pandas as pd
+
+    from harness.grasps import write_csv_atomic
+    grasp_parts, trial_parts, timing_rows, error_rows = [], [], [], []
+    for t in tasks:
+        m = markers.get(t.task_id, {"status": "missing", "error": "task did not run"})
+        p = task_paths(out_dir, t)
+        base = {"task_id": t.task_id, "object": t.object_name, "strategy": t.strategy,
+                "mu": t.mu, "repetition": t.repetition}
+        if m.get("status") == "ok" and p["grasps"].is_file() and p["trials"].is_file():
+            g = _read_csv(p["grasps"])
+            tr = _read_csv(p["trials"])
+            if len(g):
+                grasp_parts.append(g)
+            if len(tr):
+                trial_parts.append(tr)
+        else:
+            error_rows.append(base | {"error": m.get("error", "missing task files"),
+                                      "traceback": m.get("traceback", "")})
+        timing_rows.append(base | {k: m.get(k) for k in (
+            "status", "grasps", "candidates", "prefilter_passed", "found", "stopped_by",
+            "plan_s", "score_s", "shake_s", "total_s", "pid")})
+    grasps = pd.concat(grasp_parts, ignore_index=True) if grasp_parts else \
+        pd.DataFrame(columns=TASK_COLUMNS + ["grasp_id"])
+    trials = pd.concat(trial_parts, ignore_index=True) if trial_parts else \
+        pd.DataFrame(columns=TASK_COLUMNS + ["grasp_id", "disturbance_id"])
+    timings = pd.DataFrame(timing_rows)
+    write_csv_atomic(grasps, out_dir / "grasps.csv")
+    write_csv_atomic(trials, out_dir / "trials.csv")
+    write_csv_atomic(timings, out_dir / "timings.csv")
+    write_csv_atomic(pd.DataFrame(error_rows, columns=TASK_COLUMNS + ["error", "traceback"]),
+                     out_dir / "task_errors.csv")
+    write_csv_atomic(summarize(cfg, tasks, grasps, timings), out_dir / "summary.csv")
+
+
+def summarize(cfg: ExperimentConfig, tasks: list[Task], grasps, timings):
+    """One row per object × strategy × mu (config order); deterministic columns only."""
+    import pandas as pd
+
+    from harness.report import cluster_bootstrap_ci
+    rows = []
+    groups = dict.fromkeys((t.object_name, t.strategy, t.mu) for t in tasks)
+    for obj, strat, mu in groups:
+        sel = (grasps["object"] == obj) & (grasps["strategy"] == strat) & (grasps["mu"] == mu)
+        g = grasps[sel] if len(grasps) else grasps
+        tsel = (timings["object"] == obj) & (timings["strategy"] == strat) & \
+            (timings["mu"] == mu)
+        tm = timings[tsel]
+        n = len(g)
+        row = {"object": obj, "strategy": strat, "mu": mu, "tasks": int(len(tm)),
+               "tasks_failed": int((tm["status"] != "ok").sum()),
+               "tasks_time_capped": int((tm["stopped_by"] == "time").sum()),
+               "candidates": int(pd.to_numeric(tm["candidates"], errors="coerce")
+                                 .fillna(0).sum()),
+               "grasps": n}
+        fc = g["force_closure"].astype(bool).to_numpy() if n else np.zeros(0, bool)
+        row["fc_ratio"] = float(fc.mean()) if n else np.nan
+        for col in ("eps_l1", "eps_linf"):
+            v = g[col].to_numpy(float) if n else np.zeros(0)
+            row[f"{col}_mean"] = float(v.mean()) if n else np.nan
+            row[f"{col}_median"] = float(np.median(v)) if n else np.nan
+        n_tr = g["trials"].to_numpy(float) if n else np.zeros(0)
+        n_held = g["trials_held"].to_numpy(float) if n else np.zeros(0)
+        row["trials"] = int(n_tr.sum())
+        row["hold_rate"] = float(n_held.sum() / n_tr.sum()) if n_tr.sum() else np.nan
+        rng = np.random.default_rng(np.random.SeedSequence(
+            cfg.sweep.seed, spawn_key=stable_key(f"summary|{obj}|{strat}|{mu!r}")))
+        lo, hi = cluster_bootstrap_ci(n_held, n_tr, rng, BOOTSTRAP_SAMPLES)
+        row["hold_rate_ci_low"], row["hold_rate_ci_high"] = lo, hi
+        has = n_tr > 0
+        row["held_all_ratio"] = float(g["held_all"].astype(bool).to_numpy()[has].mean()) \
+            if has.any() else np.nan
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def write_provenance(cfg: ExperimentConfig, out_dir: Path, *, start, command, **info) -> None:
+    import datetime
+    import platform
+    from importlib import metadata
+    versions = {}
+    for pkg in PACKAGES:
+        try:
+            versions[pkg] = metadata.version(pkg)
+        except metadata.PackageNotFoundError:
+            versions[pkg] = None
+    prov = {"sweep": cfg.sweep.name, "seed": cfg.sweep.seed, "config_identity": cfg.identity(),
+            "command": command if command is not None else sys.argv,
+            "cwd": os.getcwd(), "start": start.isoformat(),
+            "end": datetime.datetime.now(datetime.UTC).isoformat(),
+            "git_commit": _git_commit(), "host": platform.node(),
+            "platform": platform.platform(), "python": platform.python_version(),
+            "host_cores": os.cpu_count(), "usable_cores": default_workers(),
+            "packages": versions} | info
+    _write_json_atomic(prov, out_dir / "provenance.json")
+
+
+def _git_commit() -> str | None:
+    import subprocess
+    try:
+        r = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
+                           timeout=5, cwd=Path(__file__).resolve().parent)
+        return r.stdout.strip() or None if r.returncode == 0 else None
+    except (OSError, subprocess.SubprocessError):
+        return None
