@@ -1,0 +1,310 @@
+"""Scene: one object and four fingertips as a MuJoCo model (built with ``mujoco.MjSpec``).
+
+Layout (every value and its reason: docs/protocol.md):
+
+* ``object``: a free body in the object's own frame (world = object frame at t = 0). Its
+  collision geoms are the convex parts of a ``ConvexDecomposition`` (CoACD); its mass,
+  centre of mass and inertia are set explicitly from the ``ObjectModel`` (trimesh's volume
+  integrals at the object's density), so MuJoCo's mass equals trimesh's exactly and the
+  parts' hull volumes (slightly larger than the mesh for concave objects) do not leak in.
+* ``finger0..3``: sphere bodies on three slide joints each, expressed in the contact frame
+  ``(n_in, t1, t2)`` of the contact (``harness.friction.tangent_frames``). Joint zero puts
+  the sphere tangent to the surface at the contact point. Each joint is driven by a
+  force-limited position servo (``kp``, ``forcerange``) with joint damping (integrated
+  implicitly by ``implicitfast``). The normal servo's target lies ``grip_force_n / kp_n``
+  inside the surface, so the steady normal force is the grip force; the tangential servos
+  hold the fingertip at the contact point (friction does the rest).
+* ``hold``: a weld of the object to the world, active while the fingers approach and
+  squeeze, released before the settle phase (so "held" cannot come from the squeeze
+  throwing the object somewhere stable: the settle displacement is measured).
+
+Fingertips collide only with the object (``contype``/``conaffinity`` bits), never with
+each other; gravity is off (ARCHITECTURE.md protocol, DexGraspBench).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from harness.errors import SimulationError
+
+N_FINGERS = 4
+OBJECT_BODY = "object"
+WELD_NAME = "hold"
+# Collision bits: fingertips (type 1) touch the object (affinity 1) and nothing else.
+_FINGER_CONTYPE, _FINGER_CONAFFINITY = 1, 2
+_OBJECT_CONTYPE, _OBJECT_CONAFFINITY = 2, 1
+_CONES = {"elliptic": "mjCONE_ELLIPTIC", "pyramidal": "mjCONE_PYRAMIDAL"}
+_INTEGRATORS = {"implicitfast": "mjINT_IMPLICITFAST", "implicit": "mjINT_IMPLICIT",
+                "euler": "mjINT_EULER", "rk4": "mjINT_RK4"}
+_OBJECT_RGBA = (0.75, 0.6, 0.4, 1.0)
+_FINGER_RGBA = ((0.85, 0.2, 0.2, 1.0), (0.2, 0.7, 0.2, 1.0), (0.2, 0.3, 0.85, 1.0),
+                (0.85, 0.75, 0.1, 1.0))
+
+
+@dataclass(frozen=True, eq=False)
+class SceneInfo:
+    """Indices into a compiled scene that the shake protocol needs.
+
+    object_body: body id of the object; object_qpos (7,) / object_dof (6,) address of its
+    free joint; finger_qpos (4, 3) joint addresses (normal, t1, t2) per fingertip;
+    finger_actuators (4, 3) actuator ids in the same order; finger_geoms (4,); object_geoms
+    (P,); weld: equality id of the hold weld; frames (4, 3, 3) rows n_in, t1, t2 per finger;
+    squeeze_depth_m: how far inside the surface the normal servos aim; n_parts.
+    """
+
+    object_body: int
+    object_qpos: np.ndarray
+    object_dof: np.ndarray
+    finger_qpos: np.ndarray
+    finger_dof: np.ndarray
+    finger_actuators: np.ndarray
+    finger_geoms: np.ndarray
+    object_geoms: np.ndarray
+    weld: int
+    frames: np.ndarray
+    squeeze_depth_m: float
+    n_parts: int
+
+
+def contact_frames(normals_out: np.ndarray) -> np.ndarray:
+    """(4, 3) outward normals -> (4, 3, 3) rows (n_in, t1, t2), right-handed, unit."""
+    from harness.friction import tangent_frames
+    n_in = -np.asarray(normals_out, dtype=float)
+    n_in = n_in / np.linalg.norm(n_in, axis=-1, keepdims=True)
+    t1, t2 = tangent_frames(n_in)
+    return np.stack([n_in, t1, t2], axis=-2)
+
+
+def _rotation_to_quat(rot: np.ndarray) -> np.ndarray:
+    """Rotation matrix (columns = body axes in world) -> MuJoCo quaternion (w, x, y, z)."""
+    import mujoco
+    q = np.zeros(4)
+    mujoco.mju_mat2Quat(q, np.ascontiguousarray(rot, dtype=float).ravel())
+    return q
+
+
+def object_parts(obj, decomposition=None):
+    """The convex collision parts of ``obj``: ``decomposition.parts`` (CoACD, cached)."""
+    if decomposition is None:
+        from harness.decomposition import decompose
+        decomposition = decompose(obj)
+    if not decomposition.parts:
+        raise SimulationError(f"object {obj.name!r}: the decomposition has no parts; "
+                              "decompose it again with a lower CoACD threshold")
+    return decomposition.parts
+
+
+def _check_grasp(points, normals) -> tuple[np.ndarray, np.ndarray]:
+    p = np.asarray(points, dtype=float)
+    n = np.asarray(normals, dtype=float)
+    if p.shape != (N_FINGERS, 3) or n.shape != (N_FINGERS, 3):
+        raise SimulationError(f"a scene needs (4, 3) contact points and normals, got "
+                              f"{p.shape} and {n.shape}")
+    if not (np.all(np.isfinite(p)) and np.all(np.isfinite(n))):
+        raise SimulationError("contact points and normals must be finite numbers")
+    norms = np.linalg.norm(n, axis=1)
+    if np.any(np.abs(norms - 1) > 1e-3):
+        raise SimulationError(f"normals must be unit vectors, got lengths {norms}")
+    return p, n / norms[:, None]
+
+
+def build_spec(obj, grasp_points, grasp_normals, config, decomposition=None):
+    """The MjSpec of one grasp's scene (not compiled). See the module docstring."""
+    import mujoco
+
+    p, n_out = _check_grasp(grasp_points, grasp_normals)
+    parts = object_parts(obj, decomposition)
+    c = config
+    frames = contact_frames(n_out)
+    spec = mujoco.MjSpec()
+    spec.modelname = f"grasp_{obj.name}"
+    opt = spec.option
+    opt.timestep = c.timestep_s
+    opt.gravity = [0.0, 0.0, 0.0]  # protocol: gravity off, the disturbance is the load
+    opt.integrator = getattr(mujoco.mjtIntegrator, _INTEGRATORS[c.integrator])
+    opt.cone = getattr(mujoco.mjtCone, _CONES[c.cone])
+    opt.impratio = c.impratio
+    opt.iterations = c.solver_iterations
+    opt.tolerance = c.solver_tolerance
+    spec.compiler.inertiafromgeom = mujoco.mjtInertiaFromGeom.mjINERTIAFROMGEOM_FALSE
+    spec.compiler.autolimits = True
+
+    solref = [c.contact_timeconst_s, c.contact_dampratio]
+    solimp = list(c.contact_solimp)
+    friction = [c.mu, 0.0, 0.0]  # condim 3: only sliding friction is used
+
+    # ---- object -------------------------------------------------------------------------
+    body = spec.worldbody.add_body(name=OBJECT_BODY)
+    body.add_freejoint(name="object_free")
+    body.explicitinertial = True
+    body.mass = float(obj.mass)
+    body.ipos = np.asarray(obj.center_mass, dtype=float)
+    inertia = np.asarray(obj.inertia, dtype=float)
+    body.fullinertia = [inertia[0, 0], inertia[1, 1], inertia[2, 2],
+                        inertia[0, 1], inertia[0, 2], inertia[1, 2]]
+    for k, (v, f) in enumerate(parts):
+        mesh = spec.add_mesh(name=f"part{k}")
+        mesh.uservert = np.asarray(v, dtype=np.float32).ravel().tolist()
+        mesh.userface = np.asarray(f, dtype=np.int32).ravel().tolist()
+        # Mass comes from the body's explicit inertial; the parts' shells are only for the
+        # compiler's own bookkeeping (shell never fails on thin parts).
+        mesh.inertia = mujoco.mjtMeshInertia.mjMESH_INERTIA_SHELL
+        g = body.add_geom(name=f"part{k}", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=f"part{k}")
+        g.contype, g.conaffinity = _OBJECT_CONTYPE, _OBJECT_CONAFFINITY
+        g.condim = c.condim
+        g.friction = friction
+        g.solref, g.solimp = solref, solimp
+        g.rgba = _OBJECT_RGBA
+
+    # ---- fingertips ---------------------------------------------------------------------
+    r = c.fingertip_radius_m
+    kp = (c.finger_kp_normal, c.finger_kp_tangent, c.finger_kp_tangent)
+    limit = c.finger_force_limit_ratio * c.grip_force_n
+    flimit = (limit, limit, limit)
+    # Joint damping at finger_damping_ratio of critical (2 sqrt(kp m)); passive damping is
+    # integrated implicitly by implicitfast, so it adds no stability limit.
+    damping = tuple(c.finger_damping_ratio * 2.0 * np.sqrt(k * c.finger_mass_kg) for k in kp)
+    axes = ("n", "t1", "t2")
+    for i in range(N_FINGERS):
+        fb = spec.worldbody.add_body(name=f"finger{i}")
+        # Joint zero: sphere centre one radius outside the contact point along the normal.
+        fb.pos = p[i] + r * n_out[i]
+        fb.quat = _rotation_to_quat(frames[i].T)  # body x = n_in, y = t1, z = t2
+        for a in range(3):
+            j = fb.add_joint(name=f"finger{i}_{axes[a]}", type=mujoco.mjtJoint.mjJNT_SLIDE)
+            j.axis = np.eye(3)[a]
+            j.damping = [damping[a], 0.0, 0.0]  # mujoco 4: damping polynomial coefficients
+        g = fb.add_geom(name=f"tip{i}", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[r, 0, 0])
+        g.contype, g.conaffinity = _FINGER_CONTYPE, _FINGER_CONAFFINITY
+        g.condim = c.condim
+        g.friction = friction
+        g.solref, g.solimp = solref, solimp
+        g.rgba = _FINGER_RGBA[i]
+        # Explicit mass (inertiafromgeom is off): a solid sphere of the fingertip mass.
+        fb.explicitinertial = True
+        fb.mass = c.finger_mass_kg
+        fb.inertia = [0.4 * c.finger_mass_kg * r * r] * 3
+        for a in range(3):
+            act = spec.add_actuator(name=f"finger{i}_{axes[a]}_servo",
+                                    target=f"finger{i}_{axes[a]}",
+                                    trntype=mujoco.mjtTrn.mjTRN_JOINT)
+            act.set_to_position(kp=kp[a])
+            act.forcelimited = True
+            act.forcerange = [-flimit[a], flimit[a]]
+
+    # ---- hold weld (object to world, active during approach and squeeze) --------------------
+    eq = spec.add_equality(name=WELD_NAME, type=mujoco.mjtEq.mjEQ_WELD,
+                           objtype=mujoco.mjtObj.mjOBJ_BODY, name1=OBJECT_BODY)
+    eq.active = True
+    eq.solref = [c.weld_timeconst_s, 1.0]
+    return spec
+
+
+def build_scene(obj, grasp_points, grasp_normals, config=None, decomposition=None):
+    """Compile one grasp's scene -> ``(mujoco.MjModel, SceneInfo)``.
+
+    grasp_points (4, 3) m and grasp_normals (4, 3) outward unit, object frame.
+    """
+    import mujoco
+
+    if config is None:
+        from harness.shake import ShakeConfig
+        config = ShakeConfig()
+    spec = build_spec(obj, grasp_points, grasp_normals, config, decomposition)
+    try:
+        model = spec.compile()
+    except Exception as exc:  # mujoco raises ValueError with the compiler's message
+        raise SimulationError(f"object {obj.name!r}: MuJoCo could not compile the scene: "
+                              f"{exc}; check the mesh (harness objects) and its "
+                              "decomposition") from exc
+    return model, scene_info(model, grasp_normals, config)
+
+
+def scene_info(model, grasp_normals, config) -> SceneInfo:
+    """Look up the ids the protocol needs in a compiled scene."""
+    import mujoco
+
+    def jid(name):
+        return mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)
+
+    def aid(name):
+        return mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, name)
+
+    axes = ("n", "t1", "t2")
+    fj = np.array([[jid(f"finger{i}_{a}") for a in axes] for i in range(N_FINGERS)])
+    obj_body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, OBJECT_BODY)
+    free = jid("object_free")
+    qa = int(model.jnt_qposadr[free])
+    da = int(model.jnt_dofadr[free])
+    geoms = np.flatnonzero(model.geom_bodyid == obj_body)
+    return SceneInfo(
+        object_body=obj_body,
+        object_qpos=np.arange(qa, qa + 7), object_dof=np.arange(da, da + 6),
+        finger_qpos=model.jnt_qposadr[fj], finger_dof=model.jnt_dofadr[fj],
+        finger_actuators=np.array([[aid(f"finger{i}_{a}_servo") for a in axes]
+                                   for i in range(N_FINGERS)]),
+        finger_geoms=np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"tip{i}")
+                               for i in range(N_FINGERS)]),
+        object_geoms=geoms,
+        weld=mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_EQUALITY, WELD_NAME),
+        frames=contact_frames(np.asarray(grasp_normals, dtype=float)),
+        squeeze_depth_m=config.grip_force_n / config.finger_kp_normal,
+        n_parts=len(geoms))
+
+
+def export_scene(obj, grasps, index: int, out_dir: str | Path, config=None,
+                 decomposition=None) -> Path:
+    """Write ``out_dir/scene.xml`` and one STL per part for grasp row ``index``.
+
+    The file is self-contained (meshes next to it, relative paths) and opens with
+    ``python -m mujoco.viewer --mjcf out_dir/scene.xml``. The fingertips are placed at
+    their squeezed targets (normal servo control set in a keyframe ``squeezed``).
+    Returns the scene.xml path.
+    """
+    import mujoco
+    import trimesh
+
+    if config is None:
+        from harness.shake import ShakeConfig
+        config = ShakeConfig()
+    if not 0 <= index < len(grasps):
+        raise SimulationError(f"grasp index {index} out of range: the file has "
+                              f"{len(grasps)} grasps (use 0..{len(grasps) - 1})")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    pts, nrm = grasps.points[index], grasps.normals[index]
+    spec = build_spec(obj, pts, nrm, config, decomposition)
+    spec.modelname = f"grasp_{obj.name}_{int(grasps.grasp_ids[index])}"
+    spec.meshdir = "."
+    parts = object_parts(obj, decomposition)
+    for k, (v, f) in enumerate(parts):
+        fname = f"part{k}.stl"
+        trimesh.Trimesh(np.asarray(v), np.asarray(f), process=False).export(out / fname)
+        m = spec.mesh(f"part{k}")
+        m.file = fname
+        m.uservert = []
+        m.userface = []
+    # Keyframe: servo targets at the squeeze, so the viewer shows the grasp being held.
+    model = spec.compile()
+    depth = config.grip_force_n / config.finger_kp_normal
+    ctrl = np.zeros(model.nu)
+    info = scene_info(model, nrm, config)
+    ctrl[info.finger_actuators[:, 0]] = depth
+    key = spec.add_key(name="squeezed")
+    key.qpos = model.qpos0.tolist()
+    key.ctrl = ctrl.tolist()
+    xml = spec.to_xml()
+    path = out / "scene.xml"
+    tmp = out / ".scene.xml.tmp"
+    tmp.write_text(xml)
+    tmp.replace(path)
+    # Check what we wrote compiles from disk (meshes found, same mass).
+    check = mujoco.MjModel.from_xml_path(str(path))
+    if abs(check.body_mass[info.object_body] - obj.mass) > 1e-9 * max(obj.mass, 1.0):
+        raise SimulationError(f"exported scene {path} has object mass "
+                              f"{check.body_mass[info.object_body]} kg, expected {obj.mass}")
+    return path
