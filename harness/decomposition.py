@@ -1,0 +1,438 @@
+"""ConvexDecomposition: an object's mesh as convex parts (CoACD), cached on disk.
+
+MuJoCo collides meshes through their convex hulls, so a non-convex object (cup, torus,
+L-bracket) needs an approximate convex decomposition to touch the fingertips where the
+real surface is. We run CoACD (Wei et al., SIGGRAPH 2022, "Approximate convex
+decomposition for 3D meshes with collision-aware concavity and tree search") and then
+
+* replace every part by the exact convex hull of its vertices (qhull via trimesh), so each
+  part is convex by construction and MuJoCo's own hull of it changes nothing;
+* drop degenerate (near-zero-volume) parts;
+* compare the parts' total volume with the mesh's: the hull of a wall segment fills the
+  chord gap of its concave side, so the total exceeds the mesh volume and grows with the
+  concavity threshold (see ``CoacdParams``); outside ``VOLUME_RATIO_BAND`` we warn.
+
+Convex meshes skip CoACD (``method="convex"``: the mesh's hull, one part); a CoACD error
+or an empty result falls back to the object's convex hull (``method="convex_hull"``,
+with a warning), so a sweep never stops on one bad mesh.
+
+Results are content-addressed: the key hashes the mesh, every parameter, the CoACD
+version and this module's post-processing version. They are kept in memory and on disk
+(one ``.npz`` per key under ``$HARNESS_CACHE_DIR/coacd/``, default
+``~/.cache/grasp-harness/coacd/``), written atomically so concurrent sweep workers never
+read half a file; an unreadable file is recomputed and overwritten.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import hashlib
+import json
+import os
+import tempfile
+import threading
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from harness.errors import ConfigError
+
+PREPROCESS_MODES = ("auto", "on", "off")
+METHODS = ("coacd", "convex_hull", "convex")
+ORIGINS = ("computed", "disk", "memory")
+# Parts' total volume / mesh volume outside this band earns a warning (issue 4: "within a
+# few per cent"). Below 1 means CoACD lost material (a part missing), above 1 the hulls
+# bridge concavities (thin walls, holes) and the collision shape is fatter than the mesh.
+VOLUME_RATIO_BAND = (0.97, 1.05)
+# A mesh whose hull is within this fraction of its own volume is treated as convex.
+CONVEX_VOLUME_RTOL = 1e-3
+# Parts smaller than this fraction of the mesh volume are qhull slivers, not geometry.
+MIN_PART_VOLUME_FRACTION = 1e-6
+# Bump when the post-processing of CoACD's output changes: old cache files then miss.
+_CACHE_FORMAT = 1
+CACHE_ENV = "HARNESS_CACHE_DIR"
+
+
+@dataclass(frozen=True)
+class CoacdParams:
+    """CoACD settings (names as in ``coacd.run_coacd``; ranges from the CoACD README).
+
+    Two defaults differ from CoACD's own; both were chosen by measuring the built-ins
+    (one core, final report of issue 4 / docs/protocol.md):
+
+    * ``threshold=0.03`` (CoACD: 0.05). The hull of a part that spans a concave wall arc
+      of angle t at radius r fills the chord gap r^2 (t - sin t) / 2 per unit height; for
+      the cup's 4 mm wall that is ~0.6 t^2 of the wall's own volume, so the volume error
+      falls quadratically with part size. At 0.05 the cup's parts are 1.067 x its volume
+      (28 parts) and the torus's 1.050 x (9 parts); at 0.03 they are 1.02-1.03 x
+      (~45 parts) and 1.019 x (15 parts). 0.02 buys < 1 % more for 40 % more time.
+      No part budget (``max_convex_hull``) by default: capping the cup at 24 parts
+      put it at 1.079 x.
+    * ``mcts_iterations=60`` (CoACD: 150; README range 60-2000): the lower end of the
+      documented range. On the torus it gives the same 15 parts and volume as 150 in
+      ~60 % of the time; on the cup 48 instead of 43 parts, 1.028 instead of 1.019 x.
+    * ``preprocess_mode="auto"``: CoACD remeshes (manifold preprocessing, which can
+      inflate thin walls) only when the input is not 2-manifold; the built-ins and
+      repaired watertight meshes skip it ("off" gave identical parts on them).
+    * ``seed`` is fixed so parts are reproducible (CoACD's search is stochastic).
+    """
+
+    threshold: float = 0.03        # CoACD concavity threshold (0.01..1)
+    max_convex_hull: int = -1      # -1 = no limit
+    preprocess_mode: str = "auto"  # "auto" | "on" | "off" (manifold pre-processing / remeshing)
+    preprocess_resolution: int = 50
+    resolution: int = 2000
+    mcts_nodes: int = 20
+    mcts_iterations: int = 60
+    mcts_max_depth: int = 3
+    merge: bool = True
+    decimate: bool = False
+    max_ch_vertex: int = 256
+    extrude: bool = False
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        _check_real(self, "threshold", 0.01, 1.0)
+        mch = _check_int(self, "max_convex_hull", -1, 100_000)
+        if mch == 0:
+            raise ConfigError("CoacdParams.max_convex_hull must be -1 (no limit) or a "
+                              "positive number of parts, got 0")
+        if self.preprocess_mode not in PREPROCESS_MODES:
+            raise ConfigError(f"CoacdParams.preprocess_mode must be one of "
+                              f"{', '.join(PREPROCESS_MODES)}, got {self.preprocess_mode!r}")
+        _check_int(self, "preprocess_resolution", 20, 100)
+        _check_int(self, "resolution", 1000, 10_000)
+        _check_int(self, "mcts_nodes", 10, 40)
+        _check_int(self, "mcts_iterations", 20, 2000)
+        _check_int(self, "mcts_max_depth", 1, 7)
+        for name in ("merge", "decimate", "extrude"):
+            if not isinstance(getattr(self, name), (bool, np.bool_)):
+                raise ConfigError(f"CoacdParams.{name} must be True or False, got "
+                                  f"{getattr(self, name)!r}")
+            object.__setattr__(self, name, bool(getattr(self, name)))
+        _check_int(self, "max_ch_vertex", 4, 100_000)
+        _check_int(self, "seed", 0, 2**32 - 1)  # CoACD takes an unsigned int
+
+
+def _check_real(p: CoacdParams, name: str, lo: float, hi: float) -> float:
+    v = getattr(p, name)
+    if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) \
+            or not (np.isfinite(v) and lo <= v <= hi):
+        raise ConfigError(f"CoacdParams.{name} must be a number in [{lo}, {hi}], got {v!r}")
+    object.__setattr__(p, name, float(v))
+    return float(v)
+
+
+def _check_int(p: CoacdParams, name: str, lo: int, hi: int) -> int:
+    v = getattr(p, name)
+    if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)) \
+            or not lo <= v <= hi:
+        raise ConfigError(f"CoacdParams.{name} must be an integer in [{lo}, {hi}], got {v!r}")
+    object.__setattr__(p, name, int(v))
+    return int(v)
+
+
+@dataclass(frozen=True, eq=False)
+class ConvexDecomposition:
+    """Convex parts of an object, object frame, metres.
+
+    parts:       ((vertices (V, 3) float, faces (F, 3) int64), ...), each the exact convex
+                 hull of its vertices, outward-wound, read-only arrays.
+    method:      "coacd", "convex_hull" (fallback: CoACD failed) or "convex" (the mesh is
+                 already convex: its hull, CoACD not run).
+    mesh_volume: the object's volume, m^3 (the reference the ratio is taken against).
+    origin:      "computed" (this call ran), "disk" or "memory" (cache hits).
+    key:         content hash of (mesh, params, CoACD version), the cache file's name.
+    compute_s:   wall time of the decomposition when it was computed (stored in the cache).
+    """
+
+    parts: tuple[tuple[np.ndarray, np.ndarray], ...]
+    method: str
+    params: CoacdParams
+    mesh_volume: float
+    warnings: tuple[str, ...] = ()
+    origin: str = "computed"
+    key: str = ""
+    compute_s: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.method not in METHODS:
+            raise ConfigError(f"method must be one of {', '.join(METHODS)}, got {self.method!r}")
+        if self.origin not in ORIGINS:
+            raise ConfigError(f"origin must be one of {', '.join(ORIGINS)}, got {self.origin!r}")
+        parts = []
+        for v, f in self.parts:
+            v = np.ascontiguousarray(v, dtype=float)
+            f = np.ascontiguousarray(f, dtype=np.int64)
+            v.setflags(write=False)
+            f.setflags(write=False)
+            parts.append((v, f))
+        object.__setattr__(self, "parts", tuple(parts))
+        object.__setattr__(self, "warnings", tuple(self.warnings))
+
+    @property
+    def from_cache(self) -> bool:
+        """True when this result was loaded (disk or memory), not computed by this call."""
+        return self.origin != "computed"
+
+    @property
+    def n_parts(self) -> int:
+        return len(self.parts)
+
+    @functools.cached_property
+    def part_volumes(self) -> np.ndarray:
+        """(n_parts,) volume of each part, m^3."""
+        return np.array([_closed_volume(v, f) for v, f in self.parts], dtype=float)
+
+    @property
+    def parts_volume(self) -> float:
+        """Sum of the part volumes, m^3 (overlaps counted twice, as a sum of hulls)."""
+        return float(self.part_volumes.sum())
+
+    @property
+    def volume_ratio(self) -> float:
+        """parts_volume / mesh_volume: 1 is exact, > 1 the hulls bridge concavities."""
+        return self.parts_volume / self.mesh_volume
+
+    @property
+    def n_vertices(self) -> int:
+        """Total vertex count over the parts (MuJoCo's collision cost grows with it)."""
+        return int(sum(len(v) for v, _ in self.parts))
+
+    def meshes(self) -> list:
+        """The parts as trimesh.Trimesh objects (copies)."""
+        import trimesh
+        return [trimesh.Trimesh(np.array(v), np.array(f), process=False) for v, f in self.parts]
+
+
+def _closed_volume(v: np.ndarray, f: np.ndarray) -> float:
+    """Volume of a closed, outward-wound triangle mesh (divergence theorem)."""
+    tri = v[f]
+    return float(np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])).sum() / 6.0)
+
+
+# ---------------------------------------------------------------------------------------
+# public entry point
+# ---------------------------------------------------------------------------------------
+_MEMO: dict[str, ConvexDecomposition] = {}
+_MEMO_LOCK = threading.Lock()
+
+
+def decompose(obj, params: CoacdParams | None = None, cache_dir: str | Path | None = None,
+              use_cache: bool = True) -> ConvexDecomposition:
+    """Convex parts of ``obj`` (an ObjectModel), from the cache when possible.
+
+    ``cache_dir`` overrides ``$HARNESS_CACHE_DIR`` (default ``~/.cache/grasp-harness``);
+    files go to its ``coacd/`` subfolder. ``use_cache=False`` computes afresh and neither
+    reads nor writes any cache (memory or disk).
+    """
+    if params is None:
+        params = CoacdParams()
+    if not isinstance(params, CoacdParams):
+        raise ConfigError(f"params must be a CoacdParams, got {type(params).__name__}")
+    key = cache_key(obj, params)
+    if use_cache:
+        with _MEMO_LOCK:
+            hit = _MEMO.get(key)
+        if hit is not None:
+            return dataclasses.replace(hit, origin="memory")
+        path = cache_path(key, cache_dir)
+        loaded = _load(path, params, key)
+        if loaded is not None:
+            with _MEMO_LOCK:
+                _MEMO[key] = loaded
+            return loaded
+    result = _compute(obj, params, key)
+    if use_cache:
+        _save(result, cache_path(key, cache_dir))
+        with _MEMO_LOCK:
+            _MEMO[key] = result
+    return result
+
+
+def clear_memory_cache() -> None:
+    """Forget the in-process results (the disk cache stays)."""
+    with _MEMO_LOCK:
+        _MEMO.clear()
+
+
+def coacd_version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+    try:
+        return version("coacd")
+    except PackageNotFoundError:  # pragma: no cover - coacd is a hard dependency
+        return "unknown"
+
+
+def cache_key(obj, params: CoacdParams) -> str:
+    """Content hash of the mesh, the parameters, the CoACD version and our format."""
+    blob = json.dumps({"mesh": obj.mesh_hash, "params": asdict(params),
+                       "coacd": coacd_version(), "format": _CACHE_FORMAT}, sort_keys=True)
+    return hashlib.sha1(blob.encode()).hexdigest()[:20]
+
+
+def cache_dir_for(cache_dir: str | Path | None = None) -> Path:
+    """The folder decomposition files live in (``<cache root>/coacd``)."""
+    if cache_dir is None:
+        cache_dir = os.environ.get(CACHE_ENV) or Path.home() / ".cache" / "grasp-harness"
+    return Path(cache_dir).expanduser() / "coacd"
+
+
+def cache_path(key: str, cache_dir: str | Path | None = None) -> Path:
+    return cache_dir_for(cache_dir) / f"{key}.npz"
+
+
+# ---------------------------------------------------------------------------------------
+# computation
+# ---------------------------------------------------------------------------------------
+def _compute(obj, params: CoacdParams, key: str) -> ConvexDecomposition:
+    import trimesh
+
+    t0 = time.perf_counter()
+    mesh = obj.mesh
+    mesh_volume = float(obj.volume)
+    warnings: list[str] = []
+    hull = mesh.convex_hull
+    if mesh.is_watertight and (mesh.is_convex or abs(float(hull.volume) - mesh_volume)
+                               <= CONVEX_VOLUME_RTOL * mesh_volume):
+        parts = [_hull_part(hull)]
+        return _finish(parts, "convex", params, mesh_volume, warnings, key, t0)
+    if not mesh.is_watertight:
+        warnings.append(f"mesh {obj.name!r} is not watertight: its mass (and the volume "
+                        "the parts are compared with) comes from its convex hull")
+    try:
+        raw = _run_coacd(np.asarray(mesh.vertices, float), np.asarray(mesh.faces), params)
+        error = "" if raw else "CoACD returned no parts"
+    except Exception as exc:  # CoACD's C++ errors surface as Python exceptions
+        raw, error = [], f"CoACD failed ({type(exc).__name__}: {exc})"
+    parts = []
+    for v, _f in raw:
+        try:
+            part = _hull_part(trimesh.convex.convex_hull(np.asarray(v, float)))
+        except Exception:  # qhull refuses flat or collinear point sets: a degenerate part
+            continue
+        if _closed_volume(*part) > MIN_PART_VOLUME_FRACTION * mesh_volume:
+            parts.append(part)
+    if raw and not parts:
+        error = f"all {len(raw)} CoACD parts were degenerate (zero volume)"
+    if error:
+        return convex_hull_fallback(obj, params, reason=error, key=key, _t0=t0,
+                                    _warnings=warnings)
+    return _finish(parts, "coacd", params, mesh_volume, warnings, key, t0)
+
+
+def _run_coacd(vertices: np.ndarray, faces: np.ndarray, params: CoacdParams) -> list:
+    import coacd
+
+    coacd.set_log_level("error")  # CoACD logs every iteration at "info" by default
+    mesh = coacd.Mesh(np.ascontiguousarray(vertices, dtype=np.double),
+                      np.ascontiguousarray(faces, dtype=np.int32))
+    return coacd.run_coacd(mesh, **asdict(params))
+
+
+def convex_hull_fallback(obj, params: CoacdParams | None = None, reason: str = "",
+                         key: str = "", _t0: float | None = None,
+                         _warnings: list[str] | None = None) -> ConvexDecomposition:
+    """The object's convex hull as its only part (what MuJoCo would do with the raw mesh).
+
+    Used when CoACD fails; the warning says why and what it costs: concavities are
+    filled, so fingertips may touch air where the hull bridges them.
+    """
+    params = params or CoacdParams()
+    t0 = time.perf_counter() if _t0 is None else _t0
+    warnings = list(_warnings or [])
+    hull = obj.mesh.convex_hull
+    warnings.append(f"convex decomposition of {obj.name!r} fell back to the convex hull"
+                    f"{': ' + reason if reason else ''}; concavities are filled "
+                    f"(hull/mesh volume {float(hull.volume) / float(obj.volume):.3f}). "
+                    "Try preprocess_mode='on' or another threshold/seed")
+    return _finish([_hull_part(hull)], "convex_hull", params, float(obj.volume), warnings,
+                   key, t0, check_band=False)
+
+
+def _hull_part(hull) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices and outward faces of a trimesh convex hull."""
+    if hull.volume < 0:  # qhull's winding is outward; guard anyway
+        hull.invert()
+    return np.asarray(hull.vertices, float), np.asarray(hull.faces, np.int64)
+
+
+def _finish(parts, method: str, params: CoacdParams, mesh_volume: float,
+            warnings: list[str], key: str, t0: float,
+            check_band: bool = True) -> ConvexDecomposition:
+    result = ConvexDecomposition(parts=tuple(parts), method=method, params=params,
+                                 mesh_volume=mesh_volume, warnings=tuple(warnings), key=key,
+                                 compute_s=time.perf_counter() - t0)
+    lo, hi = VOLUME_RATIO_BAND
+    ratio = result.volume_ratio
+    if check_band and not lo <= ratio <= hi:
+        hint = ("lower threshold (finer parts bridge less)" if ratio > hi else
+                "preprocess_mode='on' or 'off' (CoACD may have lost material)")
+        object.__setattr__(result, "warnings", result.warnings + (
+            f"convex parts' volume is {ratio:.3f} x the mesh volume (outside "
+            f"[{lo}, {hi}]); try {hint}",))
+    return result
+
+
+# ---------------------------------------------------------------------------------------
+# disk cache: one .npz per key, no pickles, atomic replace
+# ---------------------------------------------------------------------------------------
+def _save(result: ConvexDecomposition, path: Path) -> None:
+    arrays: dict[str, np.ndarray] = {
+        "format": np.array(_CACHE_FORMAT),
+        "key": np.array(result.key),
+        "method": np.array(result.method),
+        "mesh_volume": np.array(result.mesh_volume),
+        "compute_s": np.array(result.compute_s),
+        "warnings": np.array(result.warnings, dtype=str).reshape(-1),
+        "n_parts": np.array(result.n_parts),
+    }
+    for i, (v, f) in enumerate(result.parts):
+        arrays[f"v{i}"] = v
+        arrays[f"f{i}"] = f
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".tmp", dir=path.parent)
+        try:
+            with os.fdopen(fd, "wb") as fh:
+                np.savez(fh, **arrays)
+            os.replace(tmp, path)  # atomic on POSIX: readers see the old file or the new
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+    except OSError:
+        # A read-only or full cache folder must not stop a sweep: the result is still
+        # returned (and memoised); the next process recomputes it.
+        pass
+
+
+def _load(path: Path, params: CoacdParams, key: str) -> ConvexDecomposition | None:
+    if not path.is_file():
+        return None
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            if int(z["format"]) != _CACHE_FORMAT or str(z["key"]) != key:
+                return None
+            n = int(z["n_parts"])
+            parts = tuple((z[f"v{i}"], z[f"f{i}"]) for i in range(n))
+            result = ConvexDecomposition(
+                parts=parts, method=str(z["method"]), params=params,
+                mesh_volume=float(z["mesh_volume"]),
+                warnings=tuple(str(w) for w in z["warnings"]), origin="disk", key=key,
+                compute_s=float(z["compute_s"]))
+        _validate_loaded(result)
+        return result
+    except Exception:  # truncated, corrupt or foreign file: recompute and overwrite
+        return None
+
+
+def _validate_loaded(result: ConvexDecomposition) -> None:
+    if result.n_parts == 0 or not np.isfinite(result.mesh_volume) or result.mesh_volume <= 0:
+        raise ValueError("empty or invalid cached decomposition")
+    for v, f in result.parts:
+        if v.ndim != 2 or v.shape[1] != 3 or f.ndim != 2 or f.shape[1] != 3 \
+                or not np.all(np.isfinite(v)) or f.min() < 0 or f.max() >= len(v):
+            raise ValueError("malformed cached part")

@@ -1,0 +1,241 @@
+"""Convex decomposition: real CoACD runs on the built-ins, the cache and the fallback.
+
+Geometry, not saved outputs: every part is convex (its hull is itself), the parts'
+volume matches the mesh's within the band the defaults were chosen for, convex meshes
+stay one exact part, and the cache returns the same arrays without running CoACD.
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pytest
+
+from harness.decomposition import (
+    VOLUME_RATIO_BAND,
+    CoacdParams,
+    ConvexDecomposition,
+    cache_key,
+    cache_path,
+    clear_memory_cache,
+    convex_hull_fallback,
+    decompose,
+)
+from harness.errors import ConfigError, HarnessError
+from harness.objects import load_object, mesh_from_arrays
+from harness.testing import assert_arrays_close, assert_finite
+
+NON_CONVEX = ("l_shape", "cup", "torus")
+
+
+@pytest.fixture(autouse=True)
+def _fresh_memory_cache():
+    """Each test starts without in-process results, so disk behaviour is what is tested."""
+    clear_memory_cache()
+    yield
+    clear_memory_cache()
+
+
+@pytest.fixture(scope="module")
+def objects():
+    return {n: load_object(n) for n in ("box", "sphere", "cone") + NON_CONVEX}
+
+
+@pytest.fixture(scope="module")
+def default_parts(objects, tmp_path_factory):
+    """Default-parameter decompositions of the non-convex built-ins, computed once."""
+    cache = tmp_path_factory.mktemp("coacd-defaults")
+    return {n: decompose(objects[n], cache_dir=cache, use_cache=False) for n in NON_CONVEX}
+
+
+def _part_is_convex(v: np.ndarray, f: np.ndarray) -> bool:
+    import trimesh
+    part = trimesh.Trimesh(np.array(v), np.array(f), process=False)
+    hull = trimesh.convex.convex_hull(np.array(v))
+    return bool(part.is_watertight and part.is_convex
+                and abs(hull.volume - part.volume) <= 1e-9 * hull.volume)
+
+
+# ---- geometry --------------------------------------------------------------------------
+@pytest.mark.parametrize("name", NON_CONVEX)
+def test_every_part_is_convex_and_volume_is_close(default_parts, objects, name):
+    d = default_parts[name]
+    assert d.method == "coacd", d.warnings
+    assert d.n_parts >= 2  # a non-convex object is not one hull
+    for v, f in d.parts:
+        assert_finite(v)
+        assert _part_is_convex(v, f)
+    assert np.all(d.part_volumes > 0)
+    assert d.mesh_volume == pytest.approx(objects[name].volume, rel=1e-12)
+    lo, hi = VOLUME_RATIO_BAND
+    assert lo <= d.volume_ratio <= hi, (name, d.volume_ratio)
+    assert not any("volume is" in w for w in d.warnings)
+    # The parts must do better than the hull, which is what decomposition is for.
+    hull_ratio = objects[name].mesh.convex_hull.volume / objects[name].volume
+    assert d.volume_ratio - 1 < 0.2 * (hull_ratio - 1)
+
+
+def test_parts_stay_inside_the_mesh_bounds(default_parts, objects):
+    for name in NON_CONVEX:
+        lo, hi = objects[name].bounds
+        span = float(np.max(hi - lo))
+        for v, _ in default_parts[name].parts:
+            assert np.all(v >= lo - 0.02 * span) and np.all(v <= hi + 0.02 * span)
+
+
+@pytest.mark.parametrize("name", ["box", "sphere", "cone"])
+def test_convex_object_is_one_exact_part(objects, name, tmp_path):
+    obj = objects[name]
+    d = decompose(obj, cache_dir=tmp_path)
+    assert d.method == "convex" and d.n_parts == 1
+    assert d.warnings == ()
+    assert_arrays_close(d.parts_volume, obj.volume, rtol=1e-9)
+    assert_arrays_close(d.volume_ratio, 1.0, rtol=1e-9)
+    assert _part_is_convex(*d.parts[0])
+
+
+def test_box_part_is_the_box(objects, tmp_path):
+    d = decompose(objects["box"], cache_dir=tmp_path)
+    v, _ = d.parts[0]
+    assert len(v) == 8
+    assert_arrays_close(np.sort(np.abs(v), axis=0)[0], [0.05, 0.03, 0.02], rtol=1e-12)
+
+
+# ---- determinism -----------------------------------------------------------------------
+def test_same_seed_gives_identical_parts(objects, tmp_path):
+    obj = objects["l_shape"]
+    a = decompose(obj, use_cache=False)
+    b = decompose(obj, use_cache=False)
+    assert a.n_parts == b.n_parts
+    for (va, fa), (vb, fb) in zip(a.parts, b.parts, strict=True):
+        np.testing.assert_array_equal(va, vb)
+        np.testing.assert_array_equal(fa, fb)
+
+
+# ---- cache -------------------------------------------------------------------------------
+def test_cache_hit_from_disk_returns_identical_arrays(objects, tmp_path):
+    obj = objects["l_shape"]
+    first = decompose(obj, cache_dir=tmp_path)
+    assert first.origin == "computed" and not first.from_cache
+    path = cache_path(first.key, tmp_path)
+    assert path.is_file() and path.parent.name == "coacd"
+    assert [p.name for p in path.parent.iterdir()] == [path.name]  # no temp file left over
+    again = decompose(obj, cache_dir=tmp_path)
+    assert again.origin == "memory"
+    clear_memory_cache()
+    loaded = decompose(obj, cache_dir=tmp_path)
+    assert loaded.origin == "disk" and loaded.from_cache
+    assert loaded.method == first.method and loaded.warnings == first.warnings
+    assert loaded.n_parts == first.n_parts
+    for (va, fa), (vb, fb) in zip(first.parts, loaded.parts, strict=True):
+        np.testing.assert_array_equal(va, vb)
+        np.testing.assert_array_equal(fa, fb)
+    assert loaded.volume_ratio == first.volume_ratio
+
+
+def test_cache_honours_env_var(objects, tmp_path, monkeypatch):
+    monkeypatch.setenv("HARNESS_CACHE_DIR", str(tmp_path))
+    d = decompose(objects["box"])
+    assert cache_path(d.key).is_file()
+    assert cache_path(d.key).parent == tmp_path / "coacd"
+
+
+def test_key_depends_on_params_mesh_and_not_on_identity(objects):
+    obj = objects["l_shape"]
+    base = CoacdParams()
+    assert cache_key(obj, base) == cache_key(obj, CoacdParams())
+    assert cache_key(obj, base) == cache_key(load_object("l_shape"), base)
+    keys = {cache_key(obj, base), cache_key(obj, CoacdParams(threshold=0.1)),
+            cache_key(obj, CoacdParams(seed=1)),
+            cache_key(obj, CoacdParams(preprocess_mode="on")),
+            cache_key(load_object("l_shape", scale=1.1), base)}
+    assert len(keys) == 5
+
+
+def test_different_params_are_different_files(objects, tmp_path):
+    obj = objects["l_shape"]
+    a = decompose(obj, cache_dir=tmp_path)
+    b = decompose(obj, CoacdParams(threshold=0.2), cache_dir=tmp_path)
+    assert a.key != b.key
+    assert cache_path(a.key, tmp_path).is_file() and cache_path(b.key, tmp_path).is_file()
+    assert b.params.threshold == 0.2
+
+
+@pytest.mark.parametrize("garbage", [b"", b"not an npz at all", b"PK\x03\x04truncated"])
+def test_corrupt_cache_file_is_recomputed(objects, tmp_path, garbage):
+    obj = objects["l_shape"]
+    params = CoacdParams(seed=7)
+    path = cache_path(cache_key(obj, params), tmp_path)
+    path.parent.mkdir(parents=True)
+    path.write_bytes(garbage)
+    clear_memory_cache()
+    d = decompose(obj, params, cache_dir=tmp_path)
+    assert d.origin == "computed" and d.method == "coacd" and d.n_parts >= 2
+    clear_memory_cache()
+    assert decompose(obj, params, cache_dir=tmp_path).origin == "disk"  # overwritten
+
+
+def test_truncated_real_cache_file_is_recomputed(objects, tmp_path):
+    obj = objects["l_shape"]
+    d = decompose(obj, cache_dir=tmp_path)
+    path = cache_path(d.key, tmp_path)
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) // 2])
+    clear_memory_cache()
+    again = decompose(obj, cache_dir=tmp_path)
+    assert again.origin == "computed" and again.n_parts == d.n_parts
+
+
+def test_unwritable_cache_still_returns_parts(objects, tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("a file where the cache folder should be")
+    d = decompose(objects["box"], CoacdParams(seed=3), cache_dir=blocker)
+    assert d.n_parts == 1 and d.origin == "computed"
+
+
+def test_use_cache_false_reads_and_writes_nothing(objects, tmp_path):
+    d = decompose(objects["box"], CoacdParams(seed=11), cache_dir=tmp_path, use_cache=False)
+    assert d.origin == "computed"
+    assert not os.path.exists(cache_path(d.key, tmp_path))
+
+
+# ---- validation ----------------------------------------------------------------------------
+@pytest.mark.parametrize("field, value", [
+    ("threshold", 0.0), ("threshold", 2.0), ("threshold", float("nan")), ("threshold", "0.05"),
+    ("max_convex_hull", 0), ("max_convex_hull", -2), ("max_convex_hull", 2.5),
+    ("preprocess_mode", "yes"), ("preprocess_resolution", 5), ("resolution", 10),
+    ("mcts_nodes", 0), ("mcts_iterations", 0), ("mcts_max_depth", 9), ("merge", 1),
+    ("decimate", "no"), ("max_ch_vertex", 3), ("extrude", None), ("seed", -1),
+    ("seed", 2**32), ("seed", True),
+])
+def test_invalid_params_name_the_field(field, value):
+    with pytest.raises(ConfigError, match=field):
+        CoacdParams(**{field: value})
+
+
+def test_params_must_be_coacd_params(objects):
+    with pytest.raises(ConfigError, match="CoacdParams"):
+        decompose(objects["box"], params={"threshold": 0.1})
+
+
+def test_config_error_is_a_harness_error():
+    with pytest.raises(HarnessError):
+        CoacdParams(preprocess_mode="maybe")
+
+
+# ---- fallback --------------------------------------------------------------------------------
+def test_fallback_is_the_hull_with_a_warning(objects):
+    obj = objects["l_shape"]
+    d = convex_hull_fallback(obj, reason="test reason")
+    assert isinstance(d, ConvexDecomposition)
+    assert d.method == "convex_hull" and d.n_parts == 1
+    assert any("fell back to the convex hull" in w and "test reason" in w for w in d.warnings)
+    assert _part_is_convex(*d.parts[0])
+    assert_arrays_close(d.parts_volume, obj.mesh.convex_hull.volume, rtol=1e-9)
+    # The bracket is a prism, so hull/mesh volume = hull/outline area; the L of 12 x 8 cm
+    # with 3 cm arms has area 0.12*0.03 + 0.03*0.05 = 0.0051 m^2, its hull is a pentagon.
+    outline = [[0, 0], [0.12, 0], [0.12, 0.03], [0.03, 0.08], [0, 0.08]]
+    x, y = np.array(outline).T
+    hull_area = 0.5 * abs(np.dot(x, np.roll(y, 1)) - np.dot(y, np.roll(x, 1)))
+    assert_arrays_close(d.volume_ratio, hull_area / 0.0051, rtol=1e-9)
