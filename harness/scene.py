@@ -187,7 +187,11 @@ def build_spec(obj, grasp_points, grasp_normals, config, decomposition=None):
         # Explicit mass (inertiafromgeom is off): a solid sphere of the fingertip mass.
         fb.explicitinertial = True
         fb.mass = c.finger_mass_kg
-        fb.inertia = [0.4 * c.finger_mass_kg * r * r] * 3
+        fb.ipos, fb.iquat = [0.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0]  # (spec default is NaN)
+        # (fullinertia, not diaginertia: MuJoCo 4's XML writer drops a body's <inertial>
+        # when only diaginertia is set, and the exported scene would not compile.)
+        i_tip = 0.4 * c.finger_mass_kg * r * r
+        fb.fullinertia = [i_tip, i_tip, i_tip, 0.0, 0.0, 0.0]
         for a in range(3):
             act = spec.add_actuator(name=f"finger{i}_{axes[a]}_servo",
                                     target=f"finger{i}_{axes[a]}",
@@ -279,7 +283,7 @@ def export_scene(obj, grasps, index: int, out_dir: str | Path, config=None,
     pts, nrm = grasps.points[index], grasps.normals[index]
     spec = build_spec(obj, pts, nrm, config, decomposition)
     spec.modelname = f"grasp_{obj.name}_{int(grasps.grasp_ids[index])}"
-    spec.meshdir = "."
+    spec.meshdir = str(out.resolve())  # for compiling here; the file says "." (relative)
     parts = object_parts(obj, decomposition)
     for k, (v, f) in enumerate(parts):
         fname = f"part{k}.stl"
@@ -297,7 +301,10 @@ def export_scene(obj, grasps, index: int, out_dir: str | Path, config=None,
     key = spec.add_key(name="squeezed")
     key.qpos = model.qpos0.tolist()
     key.ctrl = ctrl.tolist()
-    xml = spec.to_xml()
+    xml = spec.to_xml()  # (to_xml recompiles, so the absolute meshdir must stay until here)
+    # Relative mesh paths: MuJoCo resolves them against the folder of scene.xml.
+    xml = xml.replace(f'meshdir="{spec.meshdir}"', 'meshdir="."')
+    xml = _with_inertials(xml, model)
     path = out / "scene.xml"
     tmp = out / ".scene.xml.tmp"
     tmp.write_text(xml)
@@ -308,3 +315,32 @@ def export_scene(obj, grasps, index: int, out_dir: str | Path, config=None,
         raise SimulationError(f"exported scene {path} has object mass "
                               f"{check.body_mass[info.object_body]} kg, expected {obj.mass}")
     return path
+
+
+def _with_inertials(xml: str, model) -> str:
+    """Write every body's compiled mass properties into the XML as ``<inertial>``.
+
+    MuJoCo 4.0's XML writer drops a body's explicit ``<inertial>`` when its position is
+    zero (e.g. a box centred at its com), and the file would then not compile (or get a
+    different mass); the compiled values are written back at full precision instead.
+    """
+    import xml.etree.ElementTree as ET
+
+    import mujoco
+
+    root = ET.fromstring(xml)
+    for el in root.iter("body"):
+        name = el.get("name")
+        bid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name) if name else -1
+        if bid < 0:
+            continue
+        for old in el.findall("inertial"):
+            el.remove(old)
+        inert = ET.Element("inertial", {
+            "pos": " ".join(repr(float(x)) for x in model.body_ipos[bid]),
+            "quat": " ".join(repr(float(x)) for x in model.body_iquat[bid]),
+            "mass": repr(float(model.body_mass[bid])),
+            "diaginertia": " ".join(repr(float(x)) for x in model.body_inertia[bid])})
+        el.insert(0, inert)
+    ET.indent(root)
+    return ET.tostring(root, encoding="unicode")

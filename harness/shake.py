@@ -259,7 +259,8 @@ def scaled_wrench(direction: np.ndarray, magnitude: float, config: ShakeConfig,
     """Unit scaled direction -> physical wrench (f N, tau N m) = m * grip * (u_f, rho u_t)."""
     d = np.asarray(direction, dtype=float)
     s = float(magnitude) * config.grip_force_n
-    return np.concatenate([s * d[..., :3], s * rho * d[..., 3:]], axis=-1)
+    # (+ 0.0 turns -0.0 into 0.0 so the table reads cleanly)
+    return np.concatenate([s * d[..., :3], s * rho * d[..., 3:]], axis=-1) + 0.0
 
 
 # ---- simulation ------------------------------------------------------------------------------
