@@ -1,0 +1,51 @@
+"""Grasp planners: the concurrent-grasp planner (seed 000) and Random4SP (Borst 2003).
+
+``plan_grasps(obj, samples, strategy, mu, rng, ...)`` is the entry point; one file per
+member (concurrent.py: uniform, near_cm, medial_point; random4sp.py), a base class and a
+registry in planner.py.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from harness.planners.planner import (
+    STOP_GRASPS,
+    STOP_ITERATIONS,
+    STOP_TIME,
+    Planner,
+    get_planner,
+    register_planner,
+)
+
+STRATEGIES = ("uniform", "near_cm", "medial_point", "random4sp")
+
+__all__ = ["STRATEGIES", "Planner", "get_planner", "register_planner", "plan_grasps",
+           "STOP_TIME", "STOP_GRASPS", "STOP_ITERATIONS"]
+
+
+def plan_grasps(obj, samples, strategy: str, mu: float, rng: np.random.Generator,
+                time_limit_s: float = 0.5, max_grasps: int | None = None,
+                max_iterations: int | None = None, prefilter: bool = True,
+                cone_edges: int = 8, seed: int | None = None, **options):
+    """Plan four-contact grasps on ``obj`` (an ObjectModel) from its ``samples``.
+
+    strategy: one of STRATEGIES. mu: Coulomb coefficient (> 0). rng: the Generator all
+    random choices come from. time_limit_s: wall-clock budget (a safety cap when
+    max_iterations is given). max_grasps: stop after the first N grasps in generation
+    order. max_iterations: concurrent points sampled / random candidates drawn (a
+    deterministic budget). prefilter: Borst's pre-filter (random4sp only). cone_edges:
+    the linearisation the grasps must be force closure under. seed: recorded in the
+    GraspSet. Further ``options`` go to the planner's constructor (e.g. max_members).
+    Returns a GraspSet (possibly empty) with counters in ``stats``.
+    """
+    from harness.errors import PlannerError
+    if strategy not in STRATEGIES:
+        raise PlannerError(f"unknown planner strategy {strategy!r}; valid: "
+                           f"{', '.join(STRATEGIES)}")
+    opts = dict(options, cone_edges=cone_edges)
+    if strategy == "random4sp":
+        opts["prefilter"] = prefilter
+    planner = get_planner(strategy, **opts)
+    return planner.plan(obj, samples, mu, rng, time_limit_s=time_limit_s,
+                        max_grasps=max_grasps, max_iterations=max_iterations, seed=seed)

@@ -1,0 +1,147 @@
+"""Random4SP (Borst, Fischer, Hirzinger 2003, "Grasping the dice by dicing the grasp").
+
+Four distinct surface samples are drawn uniformly at random (each sample equally
+likely), a cheap pre-filter rejects candidates that are certainly not force closure,
+and the survivors get the full force-closure test (harness.metrics.force_closure).
+
+Pre-filter (Borst 2003 §II-D): a force F makes an angle > 90 deg + atan(mu) with every
+inward contact normal iff it lies in the polar of every friction cone; then no
+combination of contact forces has a positive component along F, the grasp cannot
+resist -F, and it is not force closure. Two guesses for F: the opposite of the bisector
+of the two most divergent normals, and the opposite of the mean normal. Conservative
+(it never rejects a force-closure grasp): the circular cone contains the inscribed
+polygon the metrics use, so its polar is the smaller one.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from harness.errors import PlannerError
+from harness.planners.planner import (
+    STOP_ITERATIONS,
+    STOP_TIME,
+    GraspAccumulator,
+    Planner,
+    register_planner,
+)
+
+BLOCK = 256  # candidates drawn per block: the rng stream is independent of test speed
+PREFILTER_TOL = 1e-9  # reject only when the angle exceeds the bound by this (cosine) margin
+
+
+def draw_candidates(rng: np.random.Generator, n: int, size: int) -> np.ndarray:
+    """(size, 4) distinct sample indices per row, each 4-subset equally likely.
+
+    Vectorised sequential draw without replacement: the k-th index is uniform over the
+    n - k samples not yet taken (skipping the taken ones in increasing order).
+    """
+    out = np.empty((size, 4), np.int64)
+    for k in range(4):
+        r = rng.integers(0, n - k, size=size)
+        taken = np.sort(out[:, :k], axis=1)
+        for c in range(k):  # taken ascending: shift past each one at or below r
+            r = r + (r >= taken[:, c])
+        out[:, k] = r
+    return out
+
+
+def borst_prefilter(normals_out: np.ndarray, mu: float) -> np.ndarray:
+    """(G,) bool: True = keep for the full test (the guesses did not break the grasp).
+
+    normals_out: (G, 4, 3) outward unit normals. A guess F breaks the grasp when
+    angle(F, n_in_i) > 90 deg + atan(mu) for every contact i, i.e.
+    F_hat . n_in_i < -sin(atan(mu)).
+    """
+    n_in = -np.asarray(normals_out, float)
+    g = len(n_in)
+    bound = -np.sin(np.arctan(float(mu))) - PREFILTER_TOL
+    # Guess 1: opposite of the bisector of the two most divergent normals.
+    dots = np.einsum("gij,gkj->gik", n_in, n_in)
+    flat = dots.reshape(g, 16).argmin(axis=1)
+    ia, ib = np.divmod(flat, 4)
+    rows = np.arange(g)
+    bis = n_in[rows, ia] + n_in[rows, ib]
+    # Guess 2: opposite of the mean normal.
+    mean = n_in.mean(axis=1)
+    keep = np.ones(g, bool)
+    for guess in (-bis, -mean):
+        norm = np.linalg.norm(guess, axis=1)
+        usable = norm > 1e-12  # antiparallel normals: the bisector is no direction
+        f = guess / np.where(usable, norm, 1.0)[:, None]
+        breaks = usable & np.all(np.einsum("gij,gj->gi", n_in, f) < bound, axis=1)
+        keep &= ~breaks
+    return keep
+
+
+@register_planner("random4sp")
+class Random4SPPlanner(Planner):
+    """Borst 2003's random four-point planner.
+
+    prefilter:  Borst's two-guess pre-filter before the full test (switchable).
+    cone_edges: m of the linearised cones in the full force-closure test.
+    test_batch: candidates per full-test call (sub-batches of a drawn block, so the
+                time limit is checked often without changing which candidates exist).
+    """
+
+    def __init__(self, strategy: str = "random4sp", prefilter: bool = True,
+                 cone_edges: int = 8, test_batch: int = 64) -> None:
+        super().__init__(strategy)
+        if int(cone_edges) < 3:
+            raise PlannerError(f"cone_edges must be >= 3, got {cone_edges}; the metrics "
+                               "default is 8")
+        if int(test_batch) < 1:
+            raise PlannerError(f"test_batch must be >= 1, got {test_batch}")
+        self.prefilter = bool(prefilter)
+        self.cone_edges = int(cone_edges)
+        self.test_batch = int(test_batch)
+
+    def _run(self, obj, samples, mu, rng, deadline, acc: GraspAccumulator, max_iterations):
+        from harness.metrics import force_closure
+        pts = np.asarray(samples.points, float)
+        nrm = np.asarray(samples.normals, float)
+        com, rho = np.asarray(obj.center_mass, float), float(obj.rho)
+        n = len(pts)
+        stats = {"candidates": 0, "prefilter_passed": 0, "fc_tested": 0, "fc_passed": 0,
+                 "prefilter": self.prefilter, "cone_edges": self.cone_edges}
+        stopped = STOP_TIME
+        timed_out = False
+        cost = 0.0  # seconds per candidate through the full test (worst seen so far)
+        while not acc.full and not timed_out:
+            if max_iterations is not None and stats["candidates"] >= max_iterations:
+                stopped = STOP_ITERATIONS
+                break
+            if acc.time_up(deadline):
+                break
+            block = draw_candidates(rng, n, BLOCK)  # always a full block: same stream
+            if max_iterations is not None:
+                block = block[: max_iterations - stats["candidates"]]
+            s = 0
+            while s < len(block):
+                # Sub-batch sized to the time left (the candidates do not depend on it).
+                left = deadline - time.perf_counter()
+                size = (4 if cost == 0.0 else
+                        int(np.clip(0.5 * left / cost, 1, self.test_batch)))
+                cand = block[s:s + size]
+                s += len(cand)
+                t_batch = time.perf_counter()
+                stats["candidates"] += len(cand)
+                keep = (borst_prefilter(nrm[cand], mu) if self.prefilter
+                        else np.ones(len(cand), bool))
+                cand = cand[keep]
+                stats["prefilter_passed"] += len(cand)
+                if len(cand):
+                    fc = force_closure(pts[cand], nrm[cand], com, rho, mu, self.cone_edges)
+                    stats["fc_tested"] += len(cand)
+                    stats["fc_passed"] += int(fc.sum())  # before de-duplication
+                    acc.add(cand[fc])
+                    cost = max(cost, (time.perf_counter() - t_batch) / len(cand))
+                if acc.full:
+                    break
+                if acc.time_up(deadline):
+                    timed_out = True
+                    break
+        stats["stopped_by"] = stopped
+        return stats
