@@ -145,7 +145,7 @@ def load_tables(out_dir: str | Path) -> dict:
     t = {}
     for name in ("grasps", "trials", "summary", "timings", "task_errors"):
         p = out_dir / f"{name}.csv"
-        t[name] = pd.read_csv(p, float_precision="round_trip") if p.is_file() else \
+        t[name] = pd.read_csv(p) if p.is_file() else \
             pd.DataFrame()
     return t
 

@@ -13,7 +13,7 @@ Determinism: each task's randomness comes from ``SeedSequence(sweep.seed,
 spawn_key=<sha256 of the task identity>)`` (never Python's ``hash()``, which is salted per
 process), and the planner stops on its deterministic budget (``planner.max_iterations``
 / ``max_grasps``; the time limit is only a safety cap, and a task that hits it is flagged
-with ``stopped_by = "time"`` in timings.csv and counted in summary.csv). The merged tables
+with ``stopped_by = "time_limit"`` in timings.csv and counted in summary.csv). The merged tables
 are sorted by task order (config order of objects, strategies, mu, repetitions), then
 ``grasp_id`` / ``disturbance_id``, so grasps.csv, trials.csv and summary.csv are
 byte-identical whatever the executor, the worker count or the order tasks finish in.
@@ -39,6 +39,7 @@ from harness.errors import ConfigError
 
 TASK_COLUMNS = ["task_id", "object", "strategy", "mu", "repetition"]
 TASKS_DIR = "tasks"
+STOP_TIME = "time_limit"  # harness.planners.STOP_TIME: the wall-clock cap stopped the planner
 BOOTSTRAP_SAMPLES = 1000
 PACKAGES = ("numpy", "scipy", "mujoco", "coacd", "trimesh", "pandas", "matplotlib", "dask",
             "distributed", "grasp-harness")
@@ -176,8 +177,7 @@ def _plan_score_shake(cfg: ExperimentConfig, task: Task, paths: dict[str, Path])
 
     task_cols = {"task_id": task.task_id, "object": task.object_name,
                  "strategy": task.strategy, "mu": task.mu, "repetition": task.repetition}
-    grasps = gs.to_frame()
-    grasps = grasps.drop(columns=["object", "strategy"])
+    grasps = _grasp_frame(gs).drop(columns=["object", "strategy"])
     grasps["seed"] = cfg.sweep.seed
     for i, (k, v) in enumerate(task_cols.items()):
         grasps.insert(i, k, v)
@@ -211,6 +211,18 @@ def _plan_score_shake(cfg: ExperimentConfig, task: Task, paths: dict[str, Path])
             "shake_s": shake_s, "candidates": st.get("candidates"),
             "prefilter_passed": st.get("prefilter_passed"), "found": st.get("found"),
             "stopped_by": st.get("stopped_by"), "planner_time_s": st.get("time_s")}
+
+
+def _grasp_frame(gs):
+    """gs.to_frame(), also for an empty GraspSet (to_frame cannot reshape 0 rows)."""
+    import pandas as pd
+
+    from harness.grasps import CONCURRENT_COLUMNS, GRASP_COLUMNS, NORMAL_COLUMNS, POINT_COLUMNS
+    if len(gs):
+        return gs.to_frame()
+    floats = set(POINT_COLUMNS + NORMAL_COLUMNS + CONCURRENT_COLUMNS)
+    return pd.DataFrame({c: pd.Series(dtype=float if c in floats else np.int64)
+                         for c in GRASP_COLUMNS}).astype({"object": str, "strategy": str})
 
 
 def _execute(cfg: ExperimentConfig, task: Task, out_dir: str) -> dict:
@@ -437,7 +449,7 @@ def _prepare_decompositions(cfg: ExperimentConfig, tasks: list[Task], bar: Progr
             d = decompose(obj, cfg.coacd_params())
             if getattr(d, "origin", "") == "computed":
                 bar.log(f"decomposed {obj.name}: {d.n_parts} parts in "
-                        f"{time.perf_counter() - t:.1f}s (cached)")
+                        f"{time.perf_counter() - t:.1f}s (now cached on disk)")
         except Exception as exc:  # the tasks of this object will record the error
             bar.log(f"cannot prepare {name}: {type(exc).__name__}: {exc}")
 
@@ -447,7 +459,7 @@ def _prepare_decompositions(cfg: ExperimentConfig, tasks: list[Task], bar: Progr
 # ---------------------------------------------------------------------------------------
 def _read_csv(path: Path):
     import pandas as pd
-    return pd.read_csv(path, float_precision="round_trip")
+    return pd.read_csv(path)
 
 
 def merge_results(cfg: ExperimentConfig, out_dir: Path, tasks: list[Task],
@@ -504,7 +516,7 @@ def summarize(cfg: ExperimentConfig, tasks: list[Task], grasps, timings):
         n = len(g)
         row = {"object": obj, "strategy": strat, "mu": mu, "tasks": int(len(tm)),
                "tasks_failed": int((tm["status"] != "ok").sum()),
-               "tasks_time_capped": int((tm["stopped_by"] == "time").sum()),
+               "tasks_time_capped": int((tm["stopped_by"] == STOP_TIME).sum()),
                "candidates": int(pd.to_numeric(tm["candidates"], errors="coerce")
                                  .fillna(0).sum()),
                "grasps": n}

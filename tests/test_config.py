@@ -1,0 +1,127 @@
+"""Experiment config: every bad input is refused up front, naming the key, with no work done."""
+
+from __future__ import annotations
+
+import tomllib
+
+import pytest
+
+from harness.cli import main
+from harness.config import config_from_dict, load_config, to_toml
+from harness.errors import ConfigError
+
+BASE = """
+[sweep]
+name = "cfgtest"
+output = "{out}"
+[objects]
+names = ["box"]
+[planner]
+strategies = ["uniform", "random4sp"]
+max_iterations = 10
+[friction]
+mu = [0.5]
+"""
+
+
+def _write(tmp_path, extra: str = "", replace: tuple[str, str] | None = None):
+    text = BASE.format(out=tmp_path / "out")
+    if replace:
+        assert replace[0] in text
+        text = text.replace(*replace)
+    p = tmp_path / "exp.toml"
+    p.write_text(text + extra)
+    return p
+
+
+CASES = [
+    # (extra TOML, replacement, expected fragments of the message)
+    ("[simulation]\ngrip_forse_n = 5.0\n", None,
+     ["simulation.grip_forse_n", "unknown key", "did you mean 'grip_force_n'"]),
+    ("[simulaton]\n", None, ["[simulaton]", "unknown section", "did you mean 'simulation'"]),
+    ("", ("max_iterations = 10", "max_iterations = 10\nmax_grasps = \"many\""),
+     ["planner.max_grasps", "expected an integer", "'many'"]),
+    ("", ("mu = [0.5]", "mu = [0.5, -0.1]"), ["friction.mu[1]", "out of range", "0 < mu"]),
+    ("", ("mu = [0.5]", "mu = 0.5"), ["friction.mu", "expected a list"]),
+    ("", ('"uniform", ', '"unifrom", '),
+     ["planner.strategies[0]", "unknown strategy 'unifrom'", "did you mean 'uniform'",
+      "random4sp"]),
+    ("", ('names = ["box"]', 'names = ["bx"]'),
+     ["objects.names[0]", "unknown object 'bx'", "did you mean 'box'", "cylinder"]),
+    ("", ('names = ["box"]', 'names = ["meshes/missing.obj"]'),
+     ["objects.names[0]", "mesh file not found", "missing.obj"]),
+    ("", ("max_iterations = 10", "max_iterations = 0"),
+     ["planner.max_iterations", "deterministic planning budget"]),
+    ("[simulation]\ngrip_force_n = -1.0\n", None, ["simulation.grip_force_n"]),
+    ("[simulation]\ntimestep_s = true\n", None, ["simulation.timestep_s", "expected a number"]),
+    ("[disturbances]\nmode = \"wiggle\"\n", None, ["disturbances.mode"]),
+    ("[decomposition]\nthreshold = 7.0\n", None, ["decomposition.threshold"]),
+    ("", ('executor = "local"', ""), []),  # placeholder replaced below
+]
+CASES[-1] = ("", ('name = "cfgtest"', 'name = "cfgtest"\nexecutor = "spark"'),
+             ["sweep.executor", "local | dask"])
+
+
+@pytest.mark.parametrize(("extra", "replace", "fragments"), CASES)
+def test_config_error_names_key_and_starts_no_work(tmp_path, capsys, extra, replace,
+                                                   fragments):
+    path = _write(tmp_path, extra, replace)
+    with pytest.raises(ConfigError) as exc:
+        load_config(path)
+    for frag in fragments:
+        assert frag in str(exc.value), str(exc.value)
+    # the command line gives the same message, exit code 2, and creates nothing
+    assert main(["run", str(path), "--workers", "1"]) == 2
+    err = capsys.readouterr().err
+    assert fragments[0] in err
+    assert not (tmp_path / "out").exists()
+
+
+def test_valid_config_round_trips_through_resolved_toml(tmp_path):
+    cfg = load_config(_write(tmp_path, "[simulation]\nwindow_s = 0.25\n"))
+    assert dict(cfg.simulation)["window_s"] == 0.25
+    assert dict(cfg.simulation)["grip_force_n"] > 0  # defaults filled in
+    text = to_toml(cfg)
+    again = config_from_dict(tomllib.loads(text), base_dir=cfg.base_dir)
+    assert again == cfg
+    assert again.identity() == cfg.identity()
+
+
+def test_identity_ignores_executor_but_not_protocol(tmp_path):
+    a = load_config(_write(tmp_path))
+    b = load_config(_write(tmp_path, replace=('name = "cfgtest"',
+                                              'name = "cfgtest"\nworkers = 3')))
+    c = load_config(_write(tmp_path, "[simulation]\nwindow_s = 0.25\n"))
+    assert a.identity() == b.identity()
+    assert a.identity() != c.identity()
+
+
+def test_mesh_path_is_relative_to_the_config_file(tmp_path):
+    import trimesh
+    (tmp_path / "meshes").mkdir()
+    trimesh.creation.box((0.05, 0.04, 0.03)).export(tmp_path / "meshes" / "brick.obj")
+    cfg = load_config(_write(tmp_path, replace=('names = ["box"]',
+                                                'names = ["box", "meshes/brick.obj"]')))
+    assert cfg.object_source("meshes/brick.obj") == str(tmp_path / "meshes" / "brick.obj")
+    assert cfg.object_source("box") == "box"
+
+
+def test_stage_mu_overrides_default_to_the_task_mu(tmp_path):
+    cfg = load_config(_write(tmp_path, replace=("mu = [0.5]", "mu = [0.3, 0.5]\nmu_sim = 1.0")))
+    assert cfg.friction.stage_mu(0.3) == (0.3, 0.3, 1.0)
+    assert cfg.friction.stage_mu(0.5) == (0.5, 0.5, 1.0)
+
+
+def test_shipped_experiments_are_valid():
+    from pathlib import Path
+
+    from harness.sweep import enumerate_tasks
+    root = Path(__file__).resolve().parents[1] / "experiments"
+    n = {p.stem: len(enumerate_tasks(load_config(p))) for p in root.glob("*.toml")}
+    assert {"quickstart", "seed000", "borst"} <= set(n)
+    seed000 = load_config(root / "seed000.toml")
+    assert seed000.sweep.repetitions == 30
+    assert seed000.planner.samples == 800
+    assert abs(seed000.friction.mu[0] - 0.17632698) < 1e-5  # tan(10 deg)
+    borst = load_config(root / "borst.toml")
+    assert borst.planner.strategies == ("random4sp",) and borst.friction.mu == (0.5,)
