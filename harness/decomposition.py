@@ -289,17 +289,16 @@ def cache_path(key: str, cache_dir: str | Path | None = None) -> Path:
 # computation
 # ---------------------------------------------------------------------------------------
 def _compute(obj, params: CoacdParams, key: str) -> ConvexDecomposition:
-    import trimesh
-
     t0 = time.perf_counter()
     mesh = obj.mesh
     mesh_volume = float(obj.volume)
     warnings: list[str] = []
-    hull = mesh.convex_hull
-    if mesh.is_watertight and (mesh.is_convex or abs(float(hull.volume) - mesh_volume)
-                               <= CONVEX_VOLUME_RTOL * mesh_volume):
-        parts = [_hull_part(hull)]
-        return _finish(parts, "convex", params, mesh_volume, warnings, key, t0)
+    hull = _exact_hull(obj.vertices)
+    # The volume test decides: trimesh's is_convex only checks adjacent faces, so two
+    # convex bodies in one mesh (sharing a vertex, or apart) pass it.
+    if mesh.is_watertight and abs(_closed_volume(*hull) - mesh_volume) \
+            <= CONVEX_VOLUME_RTOL * mesh_volume:
+        return _finish([hull], "convex", params, mesh_volume, warnings, key, t0)
     if not mesh.is_watertight:
         warnings.append(f"mesh {obj.name!r} is not watertight: its mass (and the volume "
                         "the parts are compared with) comes from its convex hull")
@@ -311,7 +310,7 @@ def _compute(obj, params: CoacdParams, key: str) -> ConvexDecomposition:
     parts = []
     for v, _f in raw:
         try:
-            part = _hull_part(trimesh.convex.convex_hull(np.asarray(v, float)))
+            part = _exact_hull(v)
         except Exception:  # qhull refuses flat or collinear point sets: a degenerate part
             continue
         if _closed_volume(*part) > MIN_PART_VOLUME_FRACTION * mesh_volume:
@@ -344,12 +343,12 @@ def convex_hull_fallback(obj, params: CoacdParams | None = None, reason: str = "
     params = params or CoacdParams()
     t0 = time.perf_counter() if _t0 is None else _t0
     warnings = list(_warnings or [])
-    hull = obj.mesh.convex_hull
+    hull = _exact_hull(obj.vertices)
     warnings.append(f"convex decomposition of {obj.name!r} fell back to the convex hull"
                     f"{': ' + reason if reason else ''}; concavities are filled "
-                    f"(hull/mesh volume {float(hull.volume) / float(obj.volume):.3f}). "
+                    f"(hull/mesh volume {_closed_volume(*hull) / float(obj.volume):.3f}). "
                     "Try preprocess_mode='on' or another threshold/seed")
-    return _finish([_hull_part(hull)], "convex_hull", params, float(obj.volume), warnings,
+    return _finish([hull], "convex_hull", params, float(obj.volume), warnings,
                    key, t0, check_band=False)
 
 
@@ -358,6 +357,23 @@ def _hull_part(hull) -> tuple[np.ndarray, np.ndarray]:
     if hull.volume < 0:  # qhull's winding is outward; guard anyway
         hull.invert()
     return np.asarray(hull.vertices, float), np.asarray(hull.faces, np.int64)
+
+
+def _exact_hull(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Convex hull (qhull via trimesh) computed in a unit-size frame, mapped back.
+
+    trimesh merges vertices closer than an absolute 1e-8, which would collapse the hull
+    of a sub-millimetre object; centring and scaling first keeps it scale-invariant.
+    Raises on flat or collinear point sets (qhull refuses them).
+    """
+    import trimesh
+    points = np.asarray(points, dtype=float)
+    lo, hi = points.min(axis=0), points.max(axis=0)
+    centre, size = (lo + hi) / 2.0, float(np.max(hi - lo))
+    if not np.isfinite(size) or size <= 0:
+        raise ValueError("points span no volume")
+    v, f = _hull_part(trimesh.convex.convex_hull((points - centre) / size))
+    return v * size + centre, f
 
 
 def _finish(parts, method: str, params: CoacdParams, mesh_volume: float,
@@ -369,8 +385,15 @@ def _finish(parts, method: str, params: CoacdParams, mesh_volume: float,
     lo, hi = VOLUME_RATIO_BAND
     ratio = result.volume_ratio
     if check_band and not lo <= ratio <= hi:
-        hint = ("lower threshold (finer parts bridge less)" if ratio > hi else
-                "preprocess_mode='on' or 'off' (CoACD may have lost material)")
+        if ratio > hi and params.preprocess_mode == "on":
+            # Remeshing at preprocess_resolution voxels thickens walls thinner than a
+            # voxel (an L plate 40 um thick came out 83 x its volume at resolution 20).
+            hint = ("preprocess_mode='off' or 'auto' (remeshing thickens thin walls) or a "
+                    "higher preprocess_resolution, or a lower threshold")
+        elif ratio > hi:
+            hint = "a lower threshold (smaller parts bridge less of each concavity)"
+        else:
+            hint = "preprocess_mode='on' or 'off' (CoACD may have lost material)"
         object.__setattr__(result, "warnings", result.warnings + (
             f"convex parts' volume is {ratio:.3f} x the mesh volume (outside "
             f"[{lo}, {hi}]); try {hint}",))

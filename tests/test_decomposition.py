@@ -102,12 +102,53 @@ def test_box_part_is_the_box(objects, tmp_path):
     assert_arrays_close(np.sort(np.abs(v), axis=0)[0], [0.05, 0.03, 0.02], rtol=1e-12)
 
 
+def test_two_convex_bodies_in_one_mesh_are_not_called_convex(tmp_path):
+    # Two tetrahedra touching at the origin: each face pair is locally convex, so
+    # trimesh's is_convex says True, but the hull is 4 x the volume.
+    v = np.array([[0, 0, 0], [0.05, 0, 0], [0, 0.05, 0], [0, 0, 0.05],
+                  [-0.05, 0, 0], [0, -0.05, 0], [0, 0, -0.05]], float)
+    f = np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3],
+                  [0, 4, 5], [0, 6, 4], [0, 5, 6], [4, 6, 5]])
+    obj = mesh_from_arrays("bowtie", v, f)
+    assert_arrays_close(obj.volume, 2 * 0.05**3 / 6, rtol=1e-9)
+    d = decompose(obj, cache_dir=tmp_path)
+    assert d.method == "coacd" and d.n_parts >= 2
+    assert all(_part_is_convex(*p) for p in d.parts)
+    lo, hi = VOLUME_RATIO_BAND
+    assert lo <= d.volume_ratio <= hi
+
+
+def test_decomposition_is_scale_invariant(objects, default_parts, tmp_path):
+    # A 0.12 um copy: trimesh merges vertices closer than an absolute 1e-8, so parts
+    # must be hulled in a normalised frame to survive (they all vanished before).
+    small = load_object("l_shape", scale=1e-6)
+    d = decompose(small, cache_dir=tmp_path)
+    ref = default_parts["l_shape"]
+    assert d.method == "coacd" and d.n_parts == ref.n_parts
+    assert_arrays_close(d.volume_ratio, ref.volume_ratio, rtol=1e-6)
+    assert_arrays_close(sorted(d.part_volumes * 1e18), sorted(ref.part_volumes), rtol=1e-6)
+
+
+def test_remeshing_a_thin_plate_is_flagged(tmp_path):
+    # CoACD's manifold preprocessing voxelises at preprocess_resolution; a 0.4 mm
+    # L-plate comes back much thicker and the warning names the setting to change.
+    m = load_object("l_shape").mesh
+    obj = mesh_from_arrays("thin_l", m.vertices * [1, 1, 0.01], m.faces)
+    d = decompose(obj, CoacdParams(preprocess_mode="on", preprocess_resolution=20),
+                  cache_dir=tmp_path)
+    assert d.volume_ratio > VOLUME_RATIO_BAND[1]
+    assert any("preprocess_mode='off'" in w and f"{d.volume_ratio:.3f}" in w
+               for w in d.warnings)
+    assert decompose(obj, cache_dir=tmp_path).volume_ratio <= VOLUME_RATIO_BAND[1]
+
+
 # ---- determinism -----------------------------------------------------------------------
-def test_same_seed_gives_identical_parts(objects, tmp_path):
-    obj = objects["l_shape"]
-    a = decompose(obj, use_cache=False)
-    b = decompose(obj, use_cache=False)
-    assert a.n_parts == b.n_parts
+@pytest.mark.parametrize("name, params", [("l_shape", CoacdParams()),
+                                          ("torus", CoacdParams(threshold=0.1))])
+def test_same_seed_gives_identical_parts(objects, name, params):
+    a = decompose(objects[name], params, use_cache=False)
+    b = decompose(objects[name], params, use_cache=False)
+    assert a.method == "coacd" and a.n_parts == b.n_parts >= 2
     for (va, fa), (vb, fb) in zip(a.parts, b.parts, strict=True):
         np.testing.assert_array_equal(va, vb)
         np.testing.assert_array_equal(fa, fb)
