@@ -40,13 +40,15 @@ from harness.errors import ConfigError, SimulationError
 
 AXIS_LABELS = ("+fx", "-fx", "+fy", "-fy", "+fz", "-fz", "+tx", "-tx", "+ty", "-ty", "+tz", "-tz")
 MODES = ("fixed", "bisect")
+GRIP_MODES = ("balanced", "equal")
 CONES = ("elliptic", "pyramidal")
 INTEGRATORS = ("implicitfast", "implicit", "euler", "rk4")
 STATUSES = ("held", "moved", "dropped", "unstable", "settle_failed", "no_contact")
 TRIAL_COLUMNS = ["grasp_id", "disturbance_id", "direction", "fx", "fy", "fz", "tx", "ty", "tz",
                  "magnitude", "held", "translation_m", "rotation_deg", "max_penetration_m",
                  "unstable", "status", "break_magnitude", "settle_translation_m",
-                 "settle_rotation_deg", "grip_force_min_n", "grip_force_max_n", "sim_steps"]
+                 "settle_rotation_deg", "grip_force_min_n", "grip_force_max_n", "grip_balanced",
+                 "sim_steps"]
 # MuJoCo warnings that mean the integration cannot be trusted (mjtWarning).
 _BAD_WARNINGS = ("mjWARN_BADQPOS", "mjWARN_BADQVEL", "mjWARN_BADQACC", "mjWARN_BADCTRL",
                  "mjWARN_CONTACTFULL", "mjWARN_CNSTRFULL")
@@ -93,8 +95,11 @@ class ShakeConfig:
     translation_tol_m: float = 0.01      # held: com moved less than this ...
     rotation_tol_deg: float = 10.0       # ... and rotated less than this
     settle_translation_tol_m: float = 0.001  # squeeze + release may move the object < 1 mm
-    settle_rotation_tol_deg: float = 1.0
-    min_contact_force_ratio: float = 0.5  # each fingertip must press >= this x grip
+    settle_rotation_tol_deg: float = 2.0
+    grip_mode: str = "balanced"          # "balanced" (internal forces in equilibrium) | "equal"
+    friction_use: float = 0.7            # balanced forces stay within this fraction of mu
+    grip_force_bounds: tuple[float, float] = (0.25, 2.0)  # balanced normals, x grip
+    min_contact_force_ratio: float = 0.25  # each fingertip must press >= this x its force
     leave_factor: float = 2.0            # stop a trial once past this x tolerance
     check_every_steps: int = 25          # steps per mj_step(nstep) chunk between checks
     max_speed_mps: float = 50.0          # faster than this => blown up (unstable)
@@ -104,7 +109,7 @@ class ShakeConfig:
     finger_kp_normal: float = 1000.0     # N/m: squeeze depth = grip / kp = 1 cm at 10 N
     finger_kp_tangent: float = 3000.0    # N/m
     finger_damping_ratio: float = 1.0    # joint damping = ratio * 2 sqrt(kp m)
-    finger_force_limit_ratio: float = 2.0  # servo force limit, x grip
+    finger_force_limit_ratio: float = 3.0  # servo force limit, x grip
     impratio: float = 10.0
     cone: str = "elliptic"
     condim: int = 3
@@ -171,6 +176,18 @@ class ShakeConfig:
         real("rotation_tol_deg", 0.0, 180.0)
         real("settle_translation_tol_m", 0.0, 1.0)
         real("settle_rotation_tol_deg", 0.0, 180.0)
+        real("finger_force_limit_ratio", 1.0, 1000.0)
+        choice("grip_mode", GRIP_MODES)
+        real("friction_use", 0.0, 1.0, hi_open=True)
+        try:
+            lo_b, hi_b = (float(x) for x in self.grip_force_bounds)
+        except (TypeError, ValueError):
+            lo_b = hi_b = math.nan
+        if not (0 < lo_b <= 1 <= hi_b <= self.finger_force_limit_ratio):
+            raise ConfigError(f"grip_force_bounds = {self.grip_force_bounds!r}: need (lo, hi) "
+                              f"with 0 < lo <= 1 <= hi <= finger_force_limit_ratio "
+                              f"({self.finger_force_limit_ratio})")
+        object.__setattr__(self, "grip_force_bounds", (lo_b, hi_b))
         real("min_contact_force_ratio", 0.0, 1.0, lo_open=False)
         real("leave_factor", 1.0, 100.0, lo_open=False)
         integer("check_every_steps", 1, 100000)
@@ -181,7 +198,6 @@ class ShakeConfig:
         real("finger_kp_normal", 0.0, 1e7)
         real("finger_kp_tangent", 0.0, 1e7)
         real("finger_damping_ratio", 0.0, 100.0, lo_open=False)
-        real("finger_force_limit_ratio", 1.0, 1000.0)
         real("impratio", 1.0, 1000.0, lo_open=False)
         choice("cone", CONES)
         integer("condim", 1, 6)
@@ -263,11 +279,87 @@ def scaled_wrench(direction: np.ndarray, magnitude: float, config: ShakeConfig,
     return np.concatenate([s * d[..., :3], s * rho * d[..., 3:]], axis=-1) + 0.0
 
 
+# ---- grip forces ----------------------------------------------------------------------------
+def grip_forces(points, normals, com, rho: float, config: ShakeConfig
+                ) -> tuple[np.ndarray, bool]:
+    """Internal grip forces (4, 3) in each contact frame (normal, t1, t2), N, and whether
+    they are in equilibrium.
+
+    A real squeeze with four equal normal forces is in equilibrium only for symmetric
+    grasps; otherwise it pushes the object away before any disturbance (DexGraspBench's
+    "success from the squeeze" pitfall, in reverse). Force closure means an internal force
+    strictly inside the friction cones exists (Murray, Li & Sastry 1994, Prop. 5.2), so
+    ``grip_mode="balanced"`` commands one:
+
+    1. all normals = grip, tangential components = the least-norm solution of equilibrium;
+       accepted when every contact uses at most ``friction_use`` of its cone;
+    2. else a linear program over the cone edges (friction ``friction_use * mu``): normals in
+       ``grip_force_bounds`` x grip, mean normal = grip, maximise the smallest edge
+       coefficient (forces as deep inside the cones as possible);
+    3. else (no internal force: not force closure) equal normals, no tangential force,
+       ``balanced=False`` -- the settle phase will then show the object pushed away.
+    """
+    from harness.scene import contact_frames
+    g, mu = config.grip_force_n, config.mu
+    frames = contact_frames(normals)  # (4, 3, 3): n_in, t1, t2
+    r = np.asarray(points, float) - np.asarray(com, float)
+    unit = np.concatenate([frames, np.cross(r[:, None, :], frames) / rho], axis=-1)  # (4,3,6)
+    a_n = unit[:, 0, :].T                                 # (6, 4)
+    a_t = unit[:, 1:, :].reshape(8, 6).T                  # (6, 8)
+    equal = np.zeros((4, 3))
+    equal[:, 0] = g
+    if config.grip_mode == "equal":
+        return equal, bool(np.linalg.norm(a_n @ equal[:, 0]) <= 1e-9 * g)
+    lam = np.full(4, g)
+    x = np.linalg.lstsq(a_t, -a_n @ lam, rcond=None)[0]
+    resid = np.linalg.norm(a_t @ x + a_n @ lam)
+    tang = x.reshape(4, 2)
+    if resid <= 1e-9 * g and np.all(np.linalg.norm(tang, axis=1)
+                                    <= config.friction_use * mu * lam + 1e-12 * g):
+        return np.column_stack([lam, tang]), True
+    if mu <= 0:
+        return equal, False
+    from scipy.optimize import linprog
+    m = 16
+    th = 2 * np.pi * np.arange(m) / m
+    mu_u = config.friction_use * mu
+    # Edge (i, j) = n_in + mu_u (cos t1 + sin t2): its wrench, and its contact-frame force.
+    local = np.stack([np.ones(m), mu_u * np.cos(th), mu_u * np.sin(th)], axis=1)  # (m, 3)
+    w = np.einsum("jk,ikc->ijc", local, unit).reshape(4 * m, 6)               # (4m, 6)
+    nv = 4 * m + 1                                            # alphas, then t
+    a_eq = np.zeros((7, nv))
+    a_eq[:6, :4 * m] = w.T
+    a_eq[6, :4 * m] = 1.0                                     # sum of normals = 4 g
+    b_eq = np.r_[np.zeros(6), 4 * g]
+    lo_b, hi_b = config.grip_force_bounds
+    rows, rhs = [], []
+    for i in range(4):                                        # lo g <= lambda_i <= hi g
+        row = np.zeros(nv)
+        row[i * m:(i + 1) * m] = 1.0
+        rows += [row, -row]
+        rhs += [hi_b * g, -lo_b * g]
+    t_row = np.zeros((4 * m, nv))                             # alpha_ij >= t
+    t_row[:, :4 * m] = -np.eye(4 * m)
+    t_row[:, -1] = 1.0
+    a_ub = np.vstack([np.array(rows), t_row])
+    b_ub = np.r_[rhs, np.zeros(4 * m)]
+    c = np.zeros(nv)
+    c[-1] = -1.0
+    bounds = [(0, None)] * (4 * m) + [(None, g)]
+    res = linprog(c, A_ub=a_ub, b_ub=b_ub, A_eq=a_eq, b_eq=b_eq, bounds=bounds,
+                  method="highs")
+    if res.status != 0 or res.x[-1] <= 1e-9 * g:
+        return equal, False
+    alpha = res.x[:4 * m].reshape(4, m)
+    return alpha @ local, True
+
+
 # ---- simulation ------------------------------------------------------------------------------
 class _Sim:
     """One grasp's compiled scene, its settled state and the trial loop."""
 
-    def __init__(self, model, info, config: ShakeConfig):
+    def __init__(self, model, info, config: ShakeConfig, forces: np.ndarray,
+                 balanced: bool):
         import mujoco
         self.mj = mujoco
         self.m, self.info, self.c = model, info, config
@@ -278,6 +370,8 @@ class _Sim:
         self.state_spec = mujoco.mjtState.mjSTATE_INTEGRATION
         self.state = None
         self.steps = 0
+        self.forces = np.asarray(forces, float)  # (4, 3) planned grip, contact frames
+        self.balanced = bool(balanced)
 
     # -- helpers --
     def _warnings(self) -> int:
@@ -330,7 +424,9 @@ class _Sim:
         mj.mj_forward(m, d)
         com0, quat0 = self._pose()
         act_n = info.finger_actuators[:, 0]
-        depth = info.squeeze_depth_m
+        act_t = info.finger_actuators[:, 1:].ravel()
+        depth = self.forces[:, 0] / c.finger_kp_normal       # (4,) normal targets
+        offset = (self.forces[:, 1:] / c.finger_kp_tangent).ravel()  # tangential targets
         chunk = c.check_every_steps
         n_app = max(1, int(round(c.approach_s / c.timestep_s)))
         done = 0
@@ -346,8 +442,26 @@ class _Sim:
                 unstable = True
                 break
         d.ctrl[act_n] = depth
-        if not unstable:
-            unstable = self._chunks(int(round(c.squeeze_s / c.timestep_s)))
+        # Squeeze: ramp the tangential targets during the first half (the tips stick by
+        # friction, so the springs build the planned tangential forces), then hold.
+        n_sq = int(round(c.squeeze_s / c.timestep_s))
+        n_ramp = max(1, n_sq // 2)
+        done = 0
+        n_fix = (3 * n_sq) // 4
+        fixed = False
+        while done < n_sq and not unstable:
+            if done >= n_fix and not fixed:
+                # Force feedback once, 3/4 into the squeeze: the tips sink into the soft
+                # contact by ~0.3 mm, which costs kp_n * 0.3 mm of force; move each normal
+                # target by the measured shortfall (a force-controlled gripper's outer loop).
+                err = self.forces[:, 0] - self.finger_normal_forces()
+                d.ctrl[act_n] = d.ctrl[act_n] + err / c.finger_kp_normal
+                fixed = True
+            k = min(chunk, n_sq - done, max(1, n_fix - done) if not fixed else chunk)
+            d.ctrl[act_t] = offset * min(1.0, (done + k) / n_ramp)
+            self._run(k)
+            done += k
+            unstable = self._bad()
         d.eq_active[info.weld] = 0  # release: from here the grasp alone holds the object
         if not unstable:
             unstable = self._chunks(int(round(c.settle_s / c.timestep_s)))
@@ -357,10 +471,10 @@ class _Sim:
         forces = self.finger_normal_forces() if not unstable else np.full(4, math.nan)
         if unstable:
             status = "unstable"
-        elif np.min(forces) < c.min_contact_force_ratio * c.grip_force_n:
-            status = "no_contact"
         elif tr > c.settle_translation_tol_m or rot > c.settle_rotation_tol_deg:
             status = "settle_failed"
+        elif np.any(forces < c.min_contact_force_ratio * self.forces[:, 0]):
+            status = "no_contact"
         else:
             status = "held"
         self.com_settled, self.quat_settled = com1, quat1
@@ -368,7 +482,7 @@ class _Sim:
         mj.mj_getState(m, d, self.state, self.state_spec)
         return {"status": status, "unstable": unstable, "settle_translation_m": tr,
                 "settle_rotation_deg": rot, "grip_force_min_n": float(np.min(forces)),
-                "grip_force_max_n": float(np.max(forces))}
+                "grip_force_max_n": float(np.max(forces)), "grip_balanced": self.balanced}
 
     def _chunks(self, n: int) -> bool:
         """Step n steps in chunks; True when the state went bad."""
@@ -444,8 +558,10 @@ def settle_grasp(obj, points, normals, config: ShakeConfig = ShakeConfig(),
                  decomposition=None):
     """Build and settle one grasp -> ``(_Sim, settle record)`` (for tests and the viewer)."""
     from harness.scene import build_scene
-    model, info = build_scene(_sim_object(obj, config), points, normals, config, decomposition)
-    sim = _Sim(model, info, config)
+    sobj = _sim_object(obj, config)
+    model, info = build_scene(sobj, points, normals, config, decomposition)
+    forces, balanced = grip_forces(points, normals, sobj.center_mass, sobj.rho, config)
+    sim = _Sim(model, info, config, forces, balanced)
     return sim, sim.settle()
 
 
@@ -481,7 +597,8 @@ def shake_grasps(obj, grasps, config: ShakeConfig = ShakeConfig(),
         base = {"grasp_id": gid, "settle_translation_m": rec["settle_translation_m"],
                 "settle_rotation_deg": rec["settle_rotation_deg"],
                 "grip_force_min_n": rec["grip_force_min_n"],
-                "grip_force_max_n": rec["grip_force_max_n"]}
+                "grip_force_max_n": rec["grip_force_max_n"],
+                "grip_balanced": rec["grip_balanced"]}
         failed = rec["status"] != "held"
         if config.mode == "fixed":
             for di, u in enumerate(dirs):
@@ -508,7 +625,7 @@ def shake_grasps(obj, grasps, config: ShakeConfig = ShakeConfig(),
                 rows.append(_row(base, di, labels[di], scaled_wrench(u, lo, config, rho), lo,
                                  res, math.nan if res_hi is None else hi))
     df = pd.DataFrame(rows, columns=TRIAL_COLUMNS)
-    return df.astype({"held": bool, "unstable": bool})
+    return df.astype({"held": bool, "unstable": bool, "grip_balanced": bool})
 
 
 def _bisect(sim: _Sim, u: np.ndarray, config: ShakeConfig, rho: float):
