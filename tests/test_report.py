@@ -107,8 +107,9 @@ def _synthetic(tmp_path, rng, n=60, held_all=None):
     df["hold_rate"] = k / n_tr
     df["held_all"] = k == n_tr
     df.to_csv(tmp_path / "grasps.csv", index=False)
-    pd.DataFrame({"task_id": np.repeat(df["task_id"], 12), "grasp_id": np.repeat(df["grasp_id"], 12),
-                  "held": True}).to_csv(tmp_path / "trials.csv", index=False)
+    pd.DataFrame({"task_id": np.repeat(df["task_id"], 12),
+                  "grasp_id": np.repeat(df["grasp_id"], 12), "held": True}) \
+        .to_csv(tmp_path / "trials.csv", index=False)
     pd.DataFrame({"task_id": ["box__uniform__mu0.5__r000", "box__random4sp__mu0.5__r000"],
                   "object": "box", "strategy": ["uniform", "random4sp"], "mu": 0.5,
                   "repetition": 0, "status": "ok", "candidates": [10, 500],
