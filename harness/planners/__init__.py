@@ -19,6 +19,8 @@ from harness.planners.planner import (
 )
 
 STRATEGIES = ("uniform", "near_cm", "medial_point", "random4sp")
+CONCURRENT_OPTIONS = frozenset({"max_members", "angle_margin", "span_margin"})
+RANDOM4SP_OPTIONS = frozenset({"test_batch"})
 
 __all__ = ["STRATEGIES", "Planner", "get_planner", "register_planner", "plan_grasps",
            "STOP_TIME", "STOP_GRASPS", "STOP_ITERATIONS"]
@@ -36,7 +38,9 @@ def plan_grasps(obj, samples, strategy: str, mu: float, rng: np.random.Generator
     order. max_iterations: concurrent points sampled / random candidates drawn (a
     deterministic budget). prefilter: Borst's pre-filter (random4sp only). cone_edges:
     the linearisation the grasps must be force closure under. seed: recorded in the
-    GraspSet. Further ``options`` go to the planner's constructor (e.g. max_members).
+    GraspSet. Further ``options`` go to the planner's constructor (concurrent:
+    max_members, angle_margin, span_margin; random4sp: test_batch; the other family's
+    are ignored, so one call works for every strategy; unknown names raise TypeError).
     Returns a GraspSet (possibly empty) with counters in ``stats``.
     """
     from harness.errors import PlannerError
@@ -44,6 +48,9 @@ def plan_grasps(obj, samples, strategy: str, mu: float, rng: np.random.Generator
         raise PlannerError(f"unknown planner strategy {strategy!r}; valid: "
                            f"{', '.join(STRATEGIES)}")
     opts = dict(options, cone_edges=cone_edges)
+    # Options of the other family are dropped, so one call works for every strategy.
+    drop = CONCURRENT_OPTIONS if strategy == "random4sp" else RANDOM4SP_OPTIONS
+    opts = {k: v for k, v in opts.items() if k not in drop}
     if strategy == "random4sp":
         opts["prefilter"] = prefilter
     planner = get_planner(strategy, **opts)

@@ -194,8 +194,9 @@ class ConcurrentPlanner(Planner):
         ma = cached_medial_axis(samples)
         centres = ma.valid_centers
         if len(centres) == 0:
-            raise PlannerError("no valid medial centre on this sample set (every shrinking "
-                               "ball failed); use strategy 'near_cm' or more samples")
+            # No ball converged (e.g. samples on one plane): fall back to the unconverged
+            # balls so the run still counts its points and returns an empty result.
+            centres = ma.centers
         return ((lambda rng: centres[rng.integers(len(centres))]),
                 {"medial_s": time.perf_counter() - t, "medial_valid": len(centres)})
 

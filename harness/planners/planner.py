@@ -70,12 +70,12 @@ def validate_inputs(samples, mu: float, time_limit_s: float, max_grasps: int | N
                     max_iterations: int | None) -> None:
     """Refuse settings that cannot work, with the fix in the message."""
     mu = float(mu)
-    if not np.isfinite(mu) or mu <= 0:
+    if np.isnan(mu) or mu <= 0:
         raise PlannerError(f"friction coefficient mu must be > 0, got {mu}; frictionless "
                            "four-finger grasps cannot be force closure in 3D (use e.g. "
                            "mu=0.176 for a 10 deg half-angle, or mu=0.5)")
-    # atan(mu) < 90 deg for every finite mu; an infinite/huge mu means a >= 90 deg cone.
-    if np.degrees(np.arctan(mu)) >= 90.0 - 1e-9:
+    # The half-angle atan(mu) reaches 90 deg only as mu -> infinity.
+    if not np.isfinite(mu) or np.degrees(np.arctan(mu)) >= 90.0 - 1e-9:
         raise PlannerError(f"mu={mu} gives a friction half-angle >= 90 deg; use a half-angle "
                            "below 90 deg (mu = tan(half-angle))")
     t = float(time_limit_s)

@@ -1,0 +1,299 @@
+"""Planners: concurrent grasps are force closure, Borst's pre-filter is conservative,
+results are deterministic and duplicate-free, the time limit holds, bad input is refused."""
+
+from __future__ import annotations
+
+import time
+from itertools import combinations
+
+import numpy as np
+import pytest
+
+from harness.errors import HarnessError, PlannerError
+from harness.grasps import read_grasps
+from harness.metrics import force_closure
+from harness.objects import SurfaceSamples, load_object
+from harness.planners import STRATEGIES, get_planner, plan_grasps
+from harness.planners import concurrent as conc
+from harness.planners.random4sp import borst_prefilter, draw_candidates
+
+CONCURRENT = ("uniform", "near_cm", "medial_point")
+
+
+@pytest.fixture(scope="module")
+def objects():
+    out = {}
+    for name in ("box", "cylinder", "torus", "l_shape", "cup"):
+        obj = load_object(name)
+        out[name] = (obj, obj.surface_samples(800))
+    return out
+
+
+def _fc(obj, gs, mu, m=8):
+    return force_closure(gs.points, gs.normals, obj.center_mass, obj.rho, mu, m)
+
+
+# ---- correctness: every concurrent grasp is force closure --------------------------------
+@pytest.mark.parametrize("mu", [0.176, 0.5])
+@pytest.mark.parametrize("strategy", CONCURRENT)
+def test_every_concurrent_grasp_is_force_closure(objects, strategy, mu):
+    total = 0
+    for name in ("box", "cylinder", "torus", "l_shape"):
+        obj, s = objects[name]
+        gs = plan_grasps(obj, s, strategy, mu, np.random.default_rng(11), time_limit_s=5.0,
+                         max_iterations=30, max_members=12)
+        assert len(gs) > 0, (name, gs.stats)
+        # A spread-out subset (the first grasps of one point share three contacts).
+        pick = np.random.default_rng(0).permutation(len(gs))[:50]
+        sub = gs.subset(np.sort(pick))
+        fc = _fc(obj, sub, mu)
+        assert fc.all(), (name, np.flatnonzero(~fc)[:5], gs.stats)
+        assert np.all(np.isfinite(sub.concurrent))
+        total += len(sub)
+    assert total >= 150
+
+
+def test_concurrent_lines_meet_inside_the_inscribed_cones(objects):
+    """The line from each contact to the concurrent point lies inside the circle
+    inscribed in the m-edge polygon (why membership uses mu cos(pi/m))."""
+    obj, s = objects["torus"]
+    mu, m = 0.5, 6
+    gs = plan_grasps(obj, s, "near_cm", mu, np.random.default_rng(2), max_iterations=20,
+                     cone_edges=m, max_members=12)
+    assert len(gs) > 0
+    d = gs.concurrent[:, None, :] - gs.points
+    cos = np.abs(np.einsum("gij,gij->gi", d, gs.normals)) / np.linalg.norm(d, axis=2)
+    tan = np.sqrt(1 - cos**2) / cos
+    assert tan.max() < mu * np.cos(np.pi / m)
+    # ... so they are force closure under that coarser linearisation too.
+    assert _fc(obj, gs.subset(np.arange(min(len(gs), 150))), mu, m).all()
+
+
+def test_the_force_closure_check_is_not_vacuous(objects):
+    """Guard: the same grasps judged with much less friction than planned fail often."""
+    obj, s = objects["box"]
+    gs = plan_grasps(obj, s, "near_cm", 0.5, np.random.default_rng(4), max_iterations=20,
+                     max_members=12)
+    sub = gs.subset(np.random.default_rng(0).permutation(len(gs))[:200])
+    assert _fc(obj, sub, 0.5).all()
+    assert not _fc(obj, sub, 0.05).all()
+
+
+def test_positive_span_test_matches_hull_containment(rng):
+    from scipy.spatial import Delaunay
+    v = rng.normal(size=(400, 4, 3))
+    v /= np.linalg.norm(v, axis=2, keepdims=True)
+    got = conc.positively_spanning(v[:, 0], v[:, 1], v[:, 2], v[:, 3], 0.0)
+    want = np.array([Delaunay(q).find_simplex(np.zeros(3)) >= 0 for q in v])
+    assert np.array_equal(got, want)
+    assert 0.05 < got.mean() < 0.3  # 1/8 of random quadruples positively span R^3
+    tet = np.array([[1, 1, 1], [1, -1, -1], [-1, 1, -1], [-1, -1, 1]]) / np.sqrt(3)
+    assert conc.positively_spanning(*tet, 1e-3)
+    assert not conc.positively_spanning(*np.array([[1, 0, 0], [0, 1, 0], [0, 0, 1],
+                                                   [1, 1, 1.0]]), 0.0)
+
+
+def test_large_set_enumeration_equals_brute_force(rng, monkeypatch):
+    v = rng.normal(size=(23, 3))
+    v /= np.linalg.norm(v, axis=1, keepdims=True)
+    allq = np.array(list(combinations(range(23), 4)))
+    ok = conc.positively_spanning(v[allq[:, 0]], v[allq[:, 1]], v[allq[:, 2]],
+                                  v[allq[:, 3]], 1e-3)
+    brute = [tuple(q) for q in allq[ok].tolist()]
+    monkeypatch.setattr(conc, "SMALL_SET", 8)  # force the chunked triple path
+    monkeypatch.setattr(conc, "CHUNK_ELEMENTS", 64)
+    chunks = list(conc.spanning_quadruples(v, 1e-3))
+    got = [tuple(r) for q, _ in chunks for r in q.tolist()]
+    assert got == brute  # same set, lexicographic order
+    assert sum(t for _, t in chunks) == len(list(combinations(range(23), 4)))
+
+
+# ---- Random4SP ---------------------------------------------------------------------------
+@pytest.mark.parametrize("mu", [0.176, 0.5])
+def test_borst_prefilter_never_rejects_a_force_closure_grasp(objects, mu):
+    rejected = 0
+    fc_total = 0
+    for seed, name in enumerate(("box", "torus", "cup")):
+        obj, s = objects[name]
+        cand = draw_candidates(np.random.default_rng(seed), len(s), 300)
+        keep = borst_prefilter(s.normals[cand], mu)
+        fc = force_closure(s.points[cand], s.normals[cand], obj.center_mass, obj.rho, mu)
+        assert not np.any(fc & ~keep), name
+        rejected += int((~keep).sum())
+        fc_total += int(fc.sum())
+    assert rejected > 0.1 * 900 and fc_total > 0  # the filter does work, the test can fail
+
+
+def test_prefilter_property_on_random_normals():
+    """Many random contact sets on a sphere-like cloud: FC implies kept."""
+    rng = np.random.default_rng(5)
+    g = 400
+    n = rng.normal(size=(g, 4, 3))
+    n /= np.linalg.norm(n, axis=2, keepdims=True)
+    # Bias half the sets to one hemisphere so the filter has real work to do.
+    n[: g // 2, :, 2] = np.abs(n[: g // 2, :, 2])
+    n /= np.linalg.norm(n, axis=2, keepdims=True)
+    pts = 0.05 * n
+    for mu in (0.2, 1.0):
+        keep = borst_prefilter(n, mu)
+        fc = force_closure(pts, n, np.zeros(3), 0.05, mu)
+        assert not np.any(fc & ~keep)
+        assert (~keep).sum() > 0
+
+
+def test_draw_candidates_are_distinct_and_uniform():
+    idx = draw_candidates(np.random.default_rng(0), 10, 20000)
+    assert np.all(np.diff(np.sort(idx, axis=1), axis=1) > 0)
+    counts = np.bincount(idx.ravel(), minlength=10) / idx.size
+    assert np.abs(counts - 0.1).max() < 0.01
+    # each of the C(10,4) = 210 subsets appears about equally often
+    keys = np.sort(idx, axis=1) @ np.array([1000, 100, 10, 1])
+    _, c = np.unique(keys, return_counts=True)
+    assert len(c) == 210 and c.min() > 0.5 * 20000 / 210
+
+
+def test_random4sp_grasps_are_force_closure_and_counted(objects):
+    obj, s = objects["cylinder"]
+    for pre in (True, False):
+        gs = plan_grasps(obj, s, "random4sp", 0.5, np.random.default_rng(1), time_limit_s=5,
+                         max_iterations=200, prefilter=pre)
+        st = gs.stats
+        assert st["candidates"] == 200 and st["stopped_by"] == "max_iterations"
+        assert st["found"] == len(gs) > 0
+        assert len(gs) <= st["prefilter_passed"] <= st["candidates"]
+        if not pre:
+            assert st["prefilter_passed"] == 200
+        assert _fc(obj, gs, 0.5).all()
+        assert np.all(np.isnan(gs.concurrent))
+    # The pre-filter removes candidates but not force-closure ones: same grasps.
+    a = plan_grasps(obj, s, "random4sp", 0.5, np.random.default_rng(3), time_limit_s=5,
+                    max_iterations=150, prefilter=True)
+    b = plan_grasps(obj, s, "random4sp", 0.5, np.random.default_rng(3), time_limit_s=5,
+                    max_iterations=150, prefilter=False)
+    assert np.array_equal(a.indices, b.indices)
+
+
+# ---- determinism, duplicates, caps ---------------------------------------------------------
+@pytest.mark.parametrize("strategy", STRATEGIES)
+def test_same_seed_same_grasps_different_seed_different(objects, strategy):
+    obj, s = objects["l_shape"]
+    it = 60 if strategy == "random4sp" else 8
+
+    def run(seed):
+        return plan_grasps(obj, s, strategy, 0.5, np.random.default_rng(seed), time_limit_s=10,
+                           max_iterations=it, max_members=16)
+
+    a, b, c = run(7), run(7), run(8)
+    assert a.stats["stopped_by"] == "max_iterations"
+    assert len(a) > 0
+    assert np.array_equal(a.indices, b.indices)
+    assert np.array_equal(np.nan_to_num(a.concurrent), np.nan_to_num(b.concurrent))
+    assert not (len(a) == len(c) and np.array_equal(a.indices, c.indices))
+
+
+@pytest.mark.parametrize("strategy", STRATEGIES)
+def test_no_duplicates_sorted_indices_and_first_n_prefix(objects, strategy):
+    obj, s = objects["cup"]
+    it = 100 if strategy == "random4sp" else 15
+    full = plan_grasps(obj, s, strategy, 0.5, np.random.default_rng(1), time_limit_s=10,
+                       max_iterations=it, max_members=10)
+    idx = full.indices
+    assert np.all(np.diff(idx, axis=1) > 0)  # sorted, four distinct samples
+    assert len(np.unique(idx, axis=0)) == len(idx)
+    assert np.array_equal(full.points, s.points[idx])
+    assert np.array_equal(full.normals, s.normals[idx])
+    n = max(1, len(full) // 2)
+    head = plan_grasps(obj, s, strategy, 0.5, np.random.default_rng(1), time_limit_s=10,
+                       max_iterations=it, max_grasps=n, max_members=10)
+    assert head.stats["stopped_by"] == "max_grasps" and len(head) == n
+    assert np.array_equal(head.indices, idx[:n])
+
+
+def test_duplicates_across_points_are_dropped(objects):
+    """The same concurrent point twice yields its grasps once."""
+    obj, s = objects["box"]
+    planner = get_planner("near_cm")
+
+    class Repeat(type(planner)):
+        def _point_sampler(self, obj, samples):
+            return (lambda rng: np.asarray(obj.center_mass) + 1e-3), {}
+
+    gs = Repeat("near_cm", max_members=0).plan(obj, s, 0.15, np.random.default_rng(0),
+                                               time_limit_s=10, max_iterations=3)
+    one = Repeat("near_cm", max_members=0).plan(obj, s, 0.15, np.random.default_rng(0),
+                                                time_limit_s=10, max_iterations=1)
+    assert len(gs) == len(one) > 0
+    assert gs.stats["prefilter_passed"] == 3 * one.stats["prefilter_passed"]
+
+
+@pytest.mark.parametrize("strategy", STRATEGIES)
+def test_time_limit_is_honoured(objects, strategy):
+    obj, s = objects["torus"]
+    plan_grasps(obj, s, strategy, 0.5, np.random.default_rng(0), time_limit_s=0.02)  # warm
+    limit = 0.3
+    t = time.perf_counter()
+    gs = plan_grasps(obj, s, strategy, 0.5, np.random.default_rng(0), time_limit_s=limit)
+    wall = time.perf_counter() - t
+    assert gs.stats["stopped_by"] == "time_limit"
+    assert wall <= 1.1 * limit + 0.05, wall
+    assert wall >= 0.7 * limit  # it used its budget (less the GraspSet-building reserve)
+    for key in ("candidates", "prefilter_passed", "found", "time_s", "stopped_by"):
+        assert key in gs.stats
+    assert gs.object == "torus" and gs.strategy == strategy
+
+
+# ---- bad input and empty results ---------------------------------------------------------
+def test_bad_input_is_refused(objects):
+    obj, s = objects["box"]
+    rng = np.random.default_rng(0)
+    with pytest.raises(PlannerError, match="valid: uniform, near_cm, medial_point, random4sp"):
+        plan_grasps(obj, s, "nearcm", 0.5, rng)
+    with pytest.raises(PlannerError, match="mu must be > 0"):
+        plan_grasps(obj, s, "uniform", 0.0, rng)
+    with pytest.raises(PlannerError, match="mu must be > 0"):
+        plan_grasps(obj, s, "uniform", -0.3, rng)
+    with pytest.raises(PlannerError, match="90 deg"):
+        plan_grasps(obj, s, "uniform", np.inf, rng)
+    with pytest.raises(PlannerError, match="time limit must be > 0"):
+        plan_grasps(obj, s, "random4sp", 0.5, rng, time_limit_s=0)
+    few = SurfaceSamples(s.points[:3], s.normals[:3])
+    with pytest.raises(PlannerError, match="at least 4 surface samples"):
+        plan_grasps(obj, few, "near_cm", 0.5, rng)
+    with pytest.raises(PlannerError, match="max_grasps"):
+        plan_grasps(obj, s, "near_cm", 0.5, rng, max_grasps=0)
+    from harness.planners.planner import half_angle_check
+    with pytest.raises(PlannerError, match=r"\(0, 90\)"):
+        half_angle_check(90.0)
+    assert half_angle_check(10.0) == pytest.approx(0.176, abs=5e-4)
+    assert issubclass(PlannerError, HarnessError)
+
+
+@pytest.mark.parametrize("strategy", STRATEGIES)
+def test_nothing_found_is_an_empty_set_not_an_error(objects, strategy):
+    obj, _ = objects["box"]
+    # Eight samples on one face, all with the same normal: no grasp can be force closure.
+    g = np.linspace(-0.03, 0.03, 4)
+    pts = np.array([[x, y, 0.02] for x in g for y in g[:2]])
+    flat = SurfaceSamples(pts, np.tile([0.0, 0.0, 1.0], (len(pts), 1)))
+    gs = plan_grasps(obj, flat, strategy, 0.5, np.random.default_rng(0), time_limit_s=2,
+                     max_iterations=30)
+    assert len(gs) == 0 and gs.stats["found"] == 0
+    assert gs.stats["candidates"] == 30 and gs.stats["stopped_by"] == "max_iterations"
+
+
+# ---- CLI -----------------------------------------------------------------------------------
+def test_cli_plan_writes_the_grasp_csv(tmp_path, capsys):
+    from harness.cli import main
+    out = tmp_path / "g.csv"
+    rc = main(["plan", "--object", "box", "--strategy", "medial_point", "--mu", "0.5",
+               "--max-grasps", "25", "--samples", "400", "--seed", "3", "--out", str(out)])
+    assert rc == 0
+    text = capsys.readouterr().out
+    assert "found" in text and "stopped_by" in text
+    gs = read_grasps(out)
+    assert len(gs) == 25 and gs.strategy == "medial_point" and gs.seed == 3
+    obj = load_object("box")
+    assert _fc(obj, gs, 0.5).all()
+    assert main(["plan", "--object", "box", "--mu", "-1"]) == 2
+    assert main(["plan", "--object", "box", "--half-angle", "90"]) == 2
+    assert main(["plan", "--object", "box", "--time-limit", "0"]) == 2
