@@ -109,7 +109,7 @@ def spanning_quadruples(v: np.ndarray, lam_min: float):
     Small sets test all C(k,4) subsets in one array. Large sets fix i, take (j, k) pairs
     in chunks and test every l against the triple with three matrix products (the cone
     opposite the triple), so memory stays at CHUNK_ELEMENTS whatever |V| (never |V|^4).
-    Stops early (after the current chunk) once ``deadline`` (perf_counter) has passed.
+    Callers may stop between chunks (time limit, grasp cap).
     """
     k = len(v)
     if k < 4:
@@ -207,7 +207,8 @@ class ConcurrentPlanner(Planner):
         min_d = MIN_DISTANCE_REL * float(obj.rho)
         sample_point, stats = self._point_sampler(obj, samples)
         stats.update(candidates=0, prefilter_passed=0, empty_points=0, members_capped=0,
-                     cone_edges=self.cone_edges, mu_effective=mu_eff)
+                     cone_edges=self.cone_edges, mu_effective=mu_eff,
+                     max_members=self.max_members or 0)
         members_total = 0
         stopped = STOP_TIME
         timed_out = False

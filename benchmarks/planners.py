@@ -1,0 +1,215 @@
+"""Reproduce seed 000's planner experiment and Borst 2003's force-closure statistic.
+
+Seed 000 (Quickgrasp): objects of ~800 facets, facet centres as surface points, 10 deg
+friction half-angle, 0.5 s time limit, 30 runs per object and method; it reports that
+medial_point finds the most grasps, near_cm the best epsilon and random4sp the fewest.
+Borst 2003 (seed 003): with mu = 0.5 and 4 fingers at least 20 % of uniformly random
+candidates on primitive objects are force closure; the pre-filter raises that ratio.
+
+    python benchmarks/planners.py                      # full: 30 runs, all built-ins
+    python benchmarks/planners.py --runs 5             # reduced
+    python benchmarks/planners.py --objects box torus my_mesh.obj --time-limit 0.5
+
+Writes results/benchmarks/planners_runs.csv (one row per run), planners_eps.csv (eps_l1
+of a random subset of each run's grasps), planners_borst.csv, and the plots
+planners_counts.png (mean +- sd grasps per method per object) and planners_eps.png
+(eps_l1 box plots). Prints mean +- sd found and median eps per method and object.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+METHODS = ("uniform", "near_cm", "medial_point", "random4sp")
+
+
+def parse_args(argv=None):
+    from harness.objects import BUILTINS
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("meshes", nargs="*", help="extra mesh files to include")
+    p.add_argument("--objects", nargs="+", default=list(BUILTINS),
+                   help="built-in names or mesh paths (default: all built-ins)")
+    p.add_argument("--runs", type=int, default=30, help="runs per object x method (30)")
+    p.add_argument("--time-limit", type=float, default=0.5, help="seconds per run (0.5)")
+    p.add_argument("--half-angle", type=float, default=10.0, help="degrees (10)")
+    p.add_argument("--facets", type=int, default=800, help="surface samples (facets, 800)")
+    p.add_argument("--eps-per-run", type=int, default=30,
+                   help="grasps per run scored for eps_l1 (random subset, 30)")
+    p.add_argument("--max-members", type=int, default=64,
+                   help="concurrent planner cap on cone members per point (0 = none)")
+    p.add_argument("--borst-candidates", type=int, default=2000,
+                   help="random candidates per primitive for Borst's statistic (2000)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", default="results/benchmarks", help="output folder")
+    return p.parse_args(argv)
+
+
+def seed_experiment(args, objects) -> tuple[list[dict], list[dict]]:
+    from harness.metrics import epsilon_l1
+    from harness.planners import plan_grasps
+    mu = float(np.tan(np.radians(args.half_angle)))
+    runs, eps_rows = [], []
+    for oi, (obj, samples) in enumerate(objects):
+        for mi, method in enumerate(METHODS):
+            # Warm-up (imports, medial-axis cache) outside the timed runs.
+            plan_grasps(obj, samples, method, mu, np.random.default_rng(0), time_limit_s=0.02,
+                        max_members=args.max_members)
+            for r in range(args.runs):
+                ss = np.random.SeedSequence([args.seed, oi, mi, r])
+                rng_plan, rng_pick = (np.random.default_rng(s) for s in ss.spawn(2))
+                gs = plan_grasps(obj, samples, method, mu, rng_plan,
+                                 time_limit_s=args.time_limit, max_members=args.max_members)
+                st = gs.stats
+                pick = np.sort(rng_pick.permutation(len(gs))[: args.eps_per_run])
+                eps = (epsilon_l1(gs.points[pick], gs.normals[pick], obj.center_mass,
+                                  obj.rho, mu) if len(pick) else np.zeros(0))
+                runs.append({"object": obj.name, "method": method, "run": r,
+                             "found": len(gs), "candidates": st["candidates"],
+                             "prefilter_passed": st["prefilter_passed"],
+                             "time_s": st["time_s"], "stopped_by": st["stopped_by"],
+                             "scored": len(pick),
+                             "fc_of_scored": float(np.mean(eps > 0)) if len(eps) else np.nan,
+                             "eps_median": float(np.median(eps)) if len(eps) else np.nan})
+                eps_rows += [{"object": obj.name, "method": method, "run": r, "eps_l1": e}
+                             for e in eps.tolist()]
+            print(f"  {obj.name:10s} {method:13s} done", file=sys.stderr, flush=True)
+    return runs, eps_rows
+
+
+def borst_statistic(args, primitives) -> list[dict]:
+    """FC ratio of uniform random 4-point candidates at mu = 0.5, with/without pre-filter,
+    plus Random4SP's throughput with and without it (same run, same time limit)."""
+    from harness.metrics import force_closure
+    from harness.planners import plan_grasps
+    from harness.planners.random4sp import borst_prefilter, draw_candidates
+    mu = 0.5
+    rows = []
+    for oi, (obj, s) in enumerate(primitives):
+        rng = np.random.default_rng(np.random.SeedSequence([args.seed, 1000, oi]))
+        cand = draw_candidates(rng, len(s), args.borst_candidates)
+        keep = borst_prefilter(s.normals[cand], mu)
+        t = time.perf_counter()
+        fc = force_closure(s.points[cand], s.normals[cand], obj.center_mass, obj.rho, mu)
+        t_fc = (time.perf_counter() - t) / len(cand)
+        t = time.perf_counter()
+        for _ in range(20):
+            borst_prefilter(s.normals[cand], mu)
+        t_pre = (time.perf_counter() - t) / 20 / len(cand)
+        assert not np.any(fc & ~keep), "pre-filter rejected a force-closure grasp"
+        found = {}
+        for pre in (False, True):
+            vals = []
+            for r in range(3):  # median of 3 runs
+                g = plan_grasps(obj, s, "random4sp", mu,
+                                np.random.default_rng([args.seed, 2000, oi, r]),
+                                time_limit_s=args.time_limit, prefilter=pre)
+                vals.append(len(g))
+            found[pre] = float(np.median(vals))
+        rows.append({"object": obj.name, "candidates": len(cand), "fc": int(fc.sum()),
+                     "fc_ratio": fc.mean(), "prefilter_pass_ratio": keep.mean(),
+                     "fc_ratio_after_prefilter": fc[keep].mean() if keep.any() else np.nan,
+                     "fc_test_ms": 1e3 * t_fc, "prefilter_us": 1e6 * t_pre,
+                     "found_no_prefilter": found[False], "found_prefilter": found[True],
+                     "prefilter_speedup": found[True] / max(found[False], 1.0)})
+    return rows
+
+
+def plots(runs_df, eps_df, out: Path) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    objs = list(dict.fromkeys(runs_df["object"]))
+    x = np.arange(len(objs))
+    w = 0.2
+    fig, ax = plt.subplots(figsize=(max(8, 1.2 * len(objs)), 4.5))
+    for k, m in enumerate(METHODS):
+        g = runs_df[runs_df["method"] == m].groupby("object")["found"]
+        mean = g.mean().reindex(objs).to_numpy()
+        sd = g.std().reindex(objs).fillna(0).to_numpy()
+        ax.bar(x + (k - 1.5) * w, np.maximum(mean, 0.5), w, yerr=sd, label=m, capsize=2)
+    ax.set_yscale("log")
+    ax.set_xticks(x, objs, rotation=30)
+    ax.set_ylabel("force-closure grasps found per run (mean +- sd)")
+    ax.set_title("Grasps per method and object (seed 000's experiment)")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(out / "planners_counts.png", dpi=120)
+    plt.close(fig)
+    fig, axes = plt.subplots(1, len(objs), figsize=(max(8, 2.2 * len(objs)), 4), sharey=True)
+    axes = np.atleast_1d(axes)
+    for ax, o in zip(axes, objs, strict=True):
+        data = [eps_df[(eps_df["object"] == o) & (eps_df["method"] == m)]["eps_l1"].to_numpy()
+                for m in METHODS]
+        ax.boxplot([d if len(d) else [np.nan] for d in data], showfliers=False)
+        ax.set_xticks(range(1, len(METHODS) + 1), [m[:7] for m in METHODS], rotation=60)
+        ax.set_title(o)
+    axes[0].set_ylabel("eps_l1 (8-edge cones)")
+    fig.tight_layout()
+    fig.savefig(out / "planners_eps.png", dpi=120)
+    plt.close(fig)
+
+
+def main(argv=None) -> int:
+    import pandas as pd
+
+    from harness.grasps import write_csv_atomic
+    from harness.objects import PRIMITIVES, load_object
+    args = parse_args(argv)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    names = list(args.objects) + list(args.meshes)
+    objects = []
+    for name in names:
+        obj = load_object(name)
+        objects.append((obj, obj.surface_samples(args.facets, method="facets")))
+    print(f"seed 000 experiment: {len(objects)} objects x {len(METHODS)} methods x "
+          f"{args.runs} runs, {args.time_limit} s, half-angle {args.half_angle} deg, "
+          f"~{args.facets} facets (max_members={args.max_members})")
+    t0 = time.perf_counter()
+    runs, eps_rows = seed_experiment(args, objects)
+    runs_df, eps_df = pd.DataFrame(runs), pd.DataFrame(eps_rows)
+    write_csv_atomic(runs_df, out / "planners_runs.csv")
+    write_csv_atomic(eps_df, out / "planners_eps.csv")
+    plots(runs_df, eps_df, out)
+    pd.set_option("display.width", 160)
+    summ = runs_df.groupby(["object", "method"], sort=False).agg(
+        found_mean=("found", "mean"), found_sd=("found", "std"),
+        candidates=("candidates", "mean"))
+    summ["eps_median"] = eps_df.groupby(["object", "method"], sort=False)["eps_l1"].median()
+    summ["fc_of_scored"] = runs_df.groupby(["object", "method"], sort=False)[
+        "fc_of_scored"].mean()
+    print(summ.round(5).to_string())
+    by_m = runs_df.groupby("method", sort=False)["found"].agg(["mean", "std"])
+    by_m["eps_median"] = eps_df.groupby("method", sort=False)["eps_l1"].median()
+    print("\nall objects:\n" + by_m.round(5).to_string())
+    best_count = summ["found_mean"].unstack().idxmax(axis=1)
+    best_eps = summ["eps_median"].unstack().idxmax(axis=1)
+    fewest = summ["found_mean"].unstack().idxmin(axis=1)
+    print("\nper object: most grasps / best median eps / fewest grasps")
+    for o in best_count.index:
+        print(f"  {o:10s} {best_count[o]:13s} {best_eps[o]:13s} {fewest[o]}")
+    print(f"(experiment {time.perf_counter() - t0:.0f} s)")
+
+    prims = [(o, s) for o, s in objects if o.name in PRIMITIVES] or [
+        (load_object(n), load_object(n).surface_samples(args.facets)) for n in PRIMITIVES]
+    borst = pd.DataFrame(borst_statistic(args, prims))
+    write_csv_atomic(borst, out / "planners_borst.csv")
+    print("\nBorst 2003 statistic (mu = 0.5, 4 fingers, uniform random candidates):")
+    print(borst.round(4).to_string(index=False))
+    print(f"min FC ratio {borst['fc_ratio'].min():.3f} (Borst: >= 0.20); after pre-filter "
+          f"{borst['fc_ratio_after_prefilter'].min():.3f}..."
+          f"{borst['fc_ratio_after_prefilter'].max():.3f}; Random4SP grasps per "
+          f"{args.time_limit} s with / without pre-filter: median ratio "
+          f"{borst['prefilter_speedup'].median():.2f}")
+    print(f"wrote {out}/planners_runs.csv, planners_eps.csv, planners_borst.csv, "
+          "planners_counts.png, planners_eps.png")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
