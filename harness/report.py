@@ -175,6 +175,8 @@ def compute_numbers(tables: dict) -> dict:
         note = "" if math.isfinite(a) else (
             "undefined: every shaken grasp held" if y.all() else
             "undefined: no shaken grasp held in every disturbance")
+        if not note and np.ptp(s) == 0:
+            note = f"constant predictor (every grasp has {col} = {s[0]:g}): AUC 0.5 by ties"
         pred[col] = {"auc": _num(a), "ci": [_num(lo), _num(hi)], "note": note}
         if col != "force_closure":
             pred[col]["spearman_hold_rate"] = _num(
@@ -369,9 +371,9 @@ def plot_best_worst(g, object_sources: dict[str, str], path: Path, mu: float | N
                     q = p[k] - length * e / np.linalg.norm(e)
                     ax.plot(*np.c_[p[k], q], color="tab:orange", lw=0.6)
             ax.scatter(p[:, 0], p[:, 1], p[:, 2], color="tab:red", s=30, depthshade=False)
-            held = row.get("held_all")
+            hold = row.get("hold_rate", float("nan"))
             ax.set_title(f"{s} {label}: {name}\nε_L1={row['eps_l1']:.3g} FC="
-                         f"{bool(row['force_closure'])} held_all={held}", fontsize=8)
+                         f"{bool(row['force_closure'])} hold rate={hold:.2f}", fontsize=8)
             ax.set_axis_off()
             try:
                 ax.set_box_aspect((1, 1, 1))
