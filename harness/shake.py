@@ -99,6 +99,7 @@ class ShakeConfig:
     grip_mode: str = "balanced"          # "balanced" (internal forces in equilibrium) | "equal"
     friction_use: float = 0.7            # balanced forces stay within this fraction of mu
     grip_force_bounds: tuple[float, float] = (0.25, 2.0)  # balanced normals, x grip
+    force_correction_max_m: float = 0.001  # the one force-feedback step moves targets <= this
     min_contact_force_ratio: float = 0.25  # each fingertip must press >= this x its force
     leave_factor: float = 2.0            # stop a trial once past this x tolerance
     check_every_steps: int = 25          # steps per mj_step(nstep) chunk between checks
@@ -189,6 +190,7 @@ class ShakeConfig:
                               f"({self.finger_force_limit_ratio})")
         object.__setattr__(self, "grip_force_bounds", (lo_b, hi_b))
         real("min_contact_force_ratio", 0.0, 1.0, lo_open=False)
+        real("force_correction_max_m", 0.0, 0.01, lo_open=False)
         real("leave_factor", 1.0, 100.0, lo_open=False)
         integer("check_every_steps", 1, 100000)
         real("max_speed_mps", 0.0, 1e6)
@@ -454,8 +456,12 @@ class _Sim:
                 # Force feedback once, 3/4 into the squeeze: the tips sink into the soft
                 # contact by ~0.3 mm, which costs kp_n * 0.3 mm of force; move each normal
                 # target by the measured shortfall (a force-controlled gripper's outer loop).
+                # Clamped to force_correction_max_m: it fixes a sub-mm sink, it must not
+                # drive a tip that aims 1 cm off the surface into contact.
                 err = self.forces[:, 0] - self.finger_normal_forces()
-                d.ctrl[act_n] = d.ctrl[act_n] + err / c.finger_kp_normal
+                step = np.clip(err / c.finger_kp_normal, -c.force_correction_max_m,
+                               c.force_correction_max_m)
+                d.ctrl[act_n] = d.ctrl[act_n] + step
                 fixed = True
             k = min(chunk, n_sq - done, max(1, n_fix - done) if not fixed else chunk)
             d.ctrl[act_t] = offset * min(1.0, (done + k) / n_ramp)
