@@ -208,10 +208,11 @@ def _separated(w: np.ndarray, iters: int = SCREEN_ITERS) -> np.ndarray:
     return done
 
 
-def _hull(w: np.ndarray, options: tuple[str | None, ...] = ("Q0", None)):
+def _hull(w: np.ndarray, options: tuple[str | None, ...] = ("Q0", None, "QJ")):
     """qhull, first without facet merging ("Q0": about 3x faster on these 32-point sets
     and equal to the default to ~1e-16), then with scipy's defaults where Q0 meets a
-    precision error (coplanar contacts); None when qhull refuses the set (flat)."""
+    precision error (coplanar contacts), and joggled input ("QJ", eps moves ~1e-10) as
+    the last resort; None when qhull refuses the set (flat)."""
     from scipy.spatial import ConvexHull, QhullError
     for opt in options:
         try:
@@ -259,7 +260,7 @@ def _inradius_incremental(points: np.ndarray, support, tol: float,
     pts = np.asarray(points, float)
     b = 0.0
     for _ in range(LINF_MAX_ITERS):
-        hull = _hull(pts, ("Q0", None, "QJ"))
+        hull = _hull(pts)
         if hull is None:
             return b
         eq = hull.equations

@@ -26,9 +26,12 @@ def primitive_wrenches(points: np.ndarray, normals: np.ndarray, com: np.ndarray,
     """Primitive wrenches of G four-contact grasps.
 
     points, normals: (G, k, 3) contact points (object frame) and outward unit normals.
-    Returns (G, k * m, 6): contact-major, edge-minor.
+    Returns (G, k * m, 6): contact-major, edge-minor. Each cone's first edge leans
+    towards the centroid of the grasp's contacts, a direction fixed to the grasp, so the
+    linearisation (and epsilon) does not change when object and contacts move rigidly.
     """
     pts = np.asarray(points, float)
-    edges = cone_edges(normals, mu, m, circumscribed)  # (G, k, m, 3)
+    toward = pts.mean(axis=-2, keepdims=True) - pts
+    edges = cone_edges(normals, mu, m, circumscribed, toward)  # (G, k, m, 3)
     w = wrenches(pts, edges, com, rho)  # (G, k, m, 6)
     return w.reshape(*w.shape[:-3], w.shape[-3] * w.shape[-2], 6)
