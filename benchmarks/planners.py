@@ -81,9 +81,13 @@ def seed_experiment(args, objects) -> tuple[list[dict], list[dict]]:
     return runs, eps_rows
 
 
-def borst_statistic(args, primitives) -> list[dict]:
+def borst_statistic(args, primitives, sample_method: str = "facets") -> list[dict]:
     """FC ratio of uniform random 4-point candidates at mu = 0.5, with/without pre-filter,
-    plus Random4SP's throughput with and without it (same run, same time limit)."""
+    plus Random4SP's throughput with and without it (same run, same time limit).
+
+    Borst picks every surface point with equal probability; on facet centres of a
+    decimated mesh that over-weights finely tessellated regions, so area-weighted random
+    samples ("random") are reported too."""
     from harness.metrics import force_closure
     from harness.planners import plan_grasps
     from harness.planners.random4sp import borst_prefilter, draw_candidates
@@ -101,16 +105,16 @@ def borst_statistic(args, primitives) -> list[dict]:
             borst_prefilter(s.normals[cand], mu)
         t_pre = (time.perf_counter() - t) / 20 / len(cand)
         assert not np.any(fc & ~keep), "pre-filter rejected a force-closure grasp"
-        found = {}
-        for pre in (False, True):
-            vals = []
-            for r in range(3):  # median of 3 runs
+        found = {False: [], True: []}
+        for r in range(5):  # interleaved, median of 5: machine load hits both alike
+            for pre in (False, True):
                 g = plan_grasps(obj, s, "random4sp", mu,
                                 np.random.default_rng([args.seed, 2000, oi, r]),
                                 time_limit_s=args.time_limit, prefilter=pre)
-                vals.append(len(g))
-            found[pre] = float(np.median(vals))
-        rows.append({"object": obj.name, "candidates": len(cand), "fc": int(fc.sum()),
+                found[pre].append(len(g))
+        found = {k: float(np.median(v)) for k, v in found.items()}
+        rows.append({"object": obj.name, "samples": sample_method,
+                     "candidates": len(cand), "fc": int(fc.sum()),
                      "fc_ratio": fc.mean(), "prefilter_pass_ratio": keep.mean(),
                      "fc_ratio_after_prefilter": fc[keep].mean() if keep.any() else np.nan,
                      "fc_test_ms": 1e3 * t_fc, "prefilter_us": 1e6 * t_pre,
@@ -197,11 +201,15 @@ def main(argv=None) -> int:
 
     prims = [(o, s) for o, s in objects if o.name in PRIMITIVES] or [
         (load_object(n), load_object(n).surface_samples(args.facets)) for n in PRIMITIVES]
-    borst = pd.DataFrame(borst_statistic(args, prims))
+    rnd = [(o, o.surface_samples(args.facets, method="random", seed=args.seed))
+           for o, _ in prims]
+    borst = pd.DataFrame(borst_statistic(args, prims, "facets")
+                         + borst_statistic(args, rnd, "random"))
     write_csv_atomic(borst, out / "planners_borst.csv")
     print("\nBorst 2003 statistic (mu = 0.5, 4 fingers, uniform random candidates):")
     print(borst.round(4).to_string(index=False))
-    print(f"min FC ratio {borst['fc_ratio'].min():.3f} (Borst: >= 0.20); after pre-filter "
+    print(f"FC ratio {borst['fc_ratio'].min():.3f}...{borst['fc_ratio'].max():.3f} "
+          f"(Borst: >= 0.20); after pre-filter "
           f"{borst['fc_ratio_after_prefilter'].min():.3f}..."
           f"{borst['fc_ratio_after_prefilter'].max():.3f}; Random4SP grasps per "
           f"{args.time_limit} s with / without pre-filter: median ratio "

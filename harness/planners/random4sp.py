@@ -126,6 +126,7 @@ class Random4SPPlanner(Planner):
                         int(np.clip(0.5 * left / cost, 1, self.test_batch)))
                 cand = block[s:s + size]
                 s += len(cand)
+                drawn = len(cand)  # cost is per drawn candidate: what the batch size counts
                 t_batch = time.perf_counter()
                 stats["candidates"] += len(cand)
                 keep = (borst_prefilter(nrm[cand], mu) if self.prefilter
@@ -137,7 +138,7 @@ class Random4SPPlanner(Planner):
                     stats["fc_tested"] += len(cand)
                     stats["fc_passed"] += int(fc.sum())  # before de-duplication
                     acc.add(cand[fc])
-                    cost = max(cost, (time.perf_counter() - t_batch) / len(cand))
+                    cost = max(cost, (time.perf_counter() - t_batch) / drawn)
                 if acc.full:
                     break
                 if acc.time_up(deadline):
