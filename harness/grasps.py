@@ -148,7 +148,9 @@ def _numeric(df, cols: list[str], source: str) -> np.ndarray:
         bad = np.flatnonzero(~np.isfinite(vals))
         if len(bad):
             r = bad[0]
-            raise GraspFileError(f"{source}: row {r + 1}, column {c}: value {df[c].iloc[r]!r} "
+            raw = df[c].iloc[r]
+            shown = repr(raw) if isinstance(raw, str) else str(raw)
+            raise GraspFileError(f"{source}: row {r + 1}, column {c}: value {shown} "
                                  "is not a finite number")
         out[:, j] = vals
     return out
