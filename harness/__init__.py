@@ -27,6 +27,18 @@ _EXPORTS = {
     "score_grasps": "harness.metrics", "GraspScores": "harness.metrics",
     "force_closure": "harness.metrics", "epsilon_l1": "harness.metrics",
     "epsilon_linf": "harness.metrics", "gws_volume": "harness.metrics",
+    "epsilon_l1_exact": "harness.metrics", "score_grasp_set": "harness.metrics",
+    # planners and the medial axis
+    "plan_grasps": "harness.planners", "STRATEGIES": "harness.planners",
+    "medial_axis": "harness.medial", "MedialAxis": "harness.medial",
+    # physics
+    "decompose": "harness.decomposition", "CoacdParams": "harness.decomposition",
+    "ConvexDecomposition": "harness.decomposition",
+    "build_scene": "harness.scene", "export_scene": "harness.scene",
+    "ShakeConfig": "harness.shake", "shake_grasps": "harness.shake",
+    # sweeps and reports
+    "load_config": "harness.config", "ExperimentConfig": "harness.config",
+    "run_sweep": "harness.sweep", "write_report": "harness.report",
 }
 
 __all__ = sorted(_EXPORTS) + ["__version__"]

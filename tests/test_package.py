@@ -1,0 +1,40 @@
+"""The package surface: flat API, light import, CLI help lists every sub-command."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import harness
+from harness.cli import SUBCOMMANDS, build_parser
+
+
+def test_every_export_resolves():
+    for name in harness.__all__:
+        assert getattr(harness, name) is not None
+
+
+def test_import_and_help_stay_light():
+    code = ("import sys, harness, harness.cli; harness.cli.build_parser(); "
+            "heavy = [m for m in ('mujoco', 'trimesh', 'coacd', 'pandas', 'matplotlib', "
+            "'dask', 'scipy') if m in sys.modules]; print(','.join(heavy))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout.strip()
+    assert out == "", f"import harness pulled in heavy modules: {out}"
+
+
+def test_help_lists_all_subcommands():
+    text = build_parser().format_help()
+    for name in SUBCOMMANDS:
+        assert name in text
+    out = subprocess.run([sys.executable, "-m", "harness.cli", "--help"], capture_output=True,
+                         text=True, check=True).stdout
+    assert "objects" in out and "run" in out
+
+
+def test_objects_command_lists_builtins(capsys):
+    from harness.cli import main
+    assert main(["objects"]) == 0
+    out = capsys.readouterr().out
+    for name in harness.BUILTINS:
+        assert name in out
