@@ -31,7 +31,7 @@ def run(args) -> int:
     import numpy as np
 
     from harness.errors import HarnessError
-    from harness.grasps import GraspSet, read_grasps, write_grasps
+    from harness.grasps import read_grasps, write_grasps
     from harness.metrics import score_grasp_set
     from harness.objects import load_object
 
