@@ -13,8 +13,8 @@ Sections (the commented reference is ``experiments/quickstart.toml``)::
 
     [sweep]         name, seed, output, repetitions, executor, workers, scheduler
     [objects]       names, scale, density
-    [planner]       strategies, samples, sample_method, max_iterations, max_grasps,
-                    time_limit_s, prefilter
+    [planner]       strategies, samples, sample_method, max_iterations, iterations
+                    (per-strategy budgets), max_grasps, keep_grasps, time_limit_s, prefilter
     [friction]      mu (the sweep axis), mu_plan, mu_metric, mu_sim (fixed overrides,
                     default: the task's mu), cone_edges
     [simulation]    ShakeConfig protocol fields (grip_force_n, timestep_s, window_s, ...)
@@ -79,9 +79,16 @@ class PlannerSection:
     samples: int = 800
     sample_method: str = "facets"
     max_iterations: int = 200        # deterministic budget (the sweep's stopping rule)
-    max_grasps: int = 0              # 0 = no cap
+    iterations: tuple[tuple[str, int], ...] = ()  # per-strategy max_iterations overrides
+    max_grasps: int = 0              # planner stops after the first N grasps; 0 = no cap
+    keep_grasps: int = 0             # random subset scored + shaken per task; 0 = all
     time_limit_s: float = 30.0       # safety cap only (not repeatable)
     prefilter: bool = True
+
+
+    def budget(self, strategy: str) -> int:
+        """max_iterations for ``strategy`` (its ``iterations`` entry, else the default)."""
+        return dict(self.iterations).get(strategy, self.max_iterations)
 
 
 @dataclass(frozen=True)
@@ -132,7 +139,7 @@ class ExperimentConfig:
         import hashlib
         sweep = dataclasses.replace(self.sweep, executor="local", workers=0, scheduler="",
                                     output="")
-        text = to_toml(dataclasses.replace(self, sweep=sweep, base_dir="."))
+        text = to_toml(dataclasses.replace(self, sweep=sweep))
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
@@ -218,6 +225,11 @@ def _coerce(value: Any, default: Any, path: str) -> Any:
         if not isinstance(value, str):
             raise ConfigError(f"{path}: expected a string, got {_tname(value)} ({value!r})")
         return value
+    if isinstance(default, tuple) and path.endswith(".iterations"):  # {name = int} table
+        if not isinstance(value, dict):
+            raise ConfigError(f"{path}: expected an inline table {{strategy = integer}}, got "
+                              f"{_tname(value)} ({value!r})")
+        return tuple((k, _coerce(v, 0, f"{path}.{k}")) for k, v in value.items())
     if isinstance(default, tuple):
         if not isinstance(value, list):
             raise ConfigError(f"{path}: expected a list, got {_tname(value)} ({value!r})")
@@ -300,8 +312,15 @@ def _validate_planner(p: PlannerSection) -> None:
     _need(p.max_iterations > 0, "planner.max_iterations",
           "an integer > 0 (the deterministic planning budget; the time limit alone is not "
           "repeatable)", p.max_iterations)
+    for name, n in p.iterations:
+        if name not in p.strategies:
+            raise ConfigError(f"planner.iterations.{name}: not a strategy of this sweep; "
+                              f"planner.strategies: {', '.join(p.strategies)}")
+        _need(n > 0, f"planner.iterations.{name}", "an integer > 0", n)
     _need(p.max_grasps >= 0, "planner.max_grasps", "0 (no cap) or a positive integer",
           p.max_grasps)
+    _need(p.keep_grasps >= 0, "planner.keep_grasps", "0 (all) or a positive integer",
+          p.keep_grasps)
     _need(p.time_limit_s > 0, "planner.time_limit_s", "a number > 0 (s)", p.time_limit_s)
 
 
@@ -461,6 +480,10 @@ def to_toml(cfg: ExperimentConfig, header: str = "") -> str:
     for name, items in tables:
         lines.append(f"\n[{name}]")
         for k, v in items:
+            if name == "planner" and k == "iterations":
+                pairs = ", ".join(f"{a} = {_toml_value(b)}" for a, b in v)
+                lines.append(f"iterations = {{{pairs}}}")
+                continue
             lines.append(f"# {k} = (none)" if v is None else f"{k} = {_toml_value(v)}")
     return "\n".join(lines).lstrip("\n") + "\n"
 

@@ -205,13 +205,15 @@ def _strategy_rows(g, tm) -> list[dict]:
         gs = g[g["strategy"] == s] if len(g) else g
         ts = tm[tm["strategy"] == s]
         plan_s = float(np.nansum(ts["plan_s"].astype(float))) if len(ts) else 0.0
+        found = int(np.nansum(ts["found"].astype(float))) if "found" in ts and len(ts) \
+            else int(len(gs))
         sh = gs[gs["trials"] > 0] if len(gs) else gs
         lo, hi = cluster_bootstrap_ci(sh["trials_held"], sh["trials"], _rng(f"hold|{s}")) \
             if len(sh) else (math.nan, math.nan)
         eps = gs["eps_l1"].to_numpy(float) if len(gs) else np.zeros(0)
         rows.append({
-            "strategy": s, "tasks": int(len(ts)), "grasps": int(len(gs)),
-            "grasps_per_s": _num(len(gs) / plan_s) if plan_s > 0 else None,
+            "strategy": s, "tasks": int(len(ts)), "found": found, "grasps": int(len(gs)),
+            "grasps_per_s": _num(found / plan_s) if plan_s > 0 else None,
             "candidates": int(np.nansum(ts["candidates"].astype(float))) if len(ts) else 0,
             "fc_ratio": _num(float(gs["force_closure"].astype(bool).mean())) if len(gs)
             else None,
@@ -445,11 +447,12 @@ def _markdown(out_dir: Path, nums: dict, tables: dict, plots: dict) -> str:
           f"| force closure | {c['fc_held']} | {c['fc_not_held']} |",
           f"| not force closure | {c['not_fc_held']} | {c['not_fc_not_held']} |", ""]
     L += ["## Strategies compared", "",
-          "grasps/s = grasps found / planning wall time (timings.csv; varies run to run).", "",
-          "| strategy | tasks | grasps | grasps/s | FC ratio | ε_L1 median [q25, q75] | "
-          "hold rate [95 % CI] | held-all ratio |", "|---|---|---|---|---|---|---|---|"]
+          "found = grasps planned; grasps = those scored and shaken (planner.keep_grasps); "
+          "grasps/s = found / planning wall time (timings.csv; varies run to run).", "",
+          "| strategy | tasks | found | grasps | grasps/s | FC ratio | ε_L1 median [q25, q75] | "
+          "hold rate [95 % CI] | held-all ratio |", "|---|---|---|---|---|---|---|---|---|"]
     for r in nums["strategies"]:
-        L.append(f"| {r['strategy']} | {r['tasks']} | {r['grasps']} | "
+        L.append(f"| {r['strategy']} | {r['tasks']} | {r['found']} | {r['grasps']} | "
                  f"{_f(r['grasps_per_s'], '.1f')} | {_f(r['fc_ratio'])} | "
                  f"{_f(r['eps_l1_median'], '.4f')} [{_f(r['eps_l1_q25'], '.4f')}, "
                  f"{_f(r['eps_l1_q75'], '.4f')}] | {_f(r['hold_rate'])} "

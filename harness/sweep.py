@@ -147,7 +147,8 @@ def _plan_score_shake(cfg: ExperimentConfig, task: Task, paths: dict[str, Path])
     from harness.planners import plan_grasps
 
     mu_plan, mu_metric, mu_sim = cfg.friction.stage_mu(task.mu)
-    ss_sample, ss_plan, ss_shake = task.seed_sequence(cfg.sweep.seed).spawn(3)
+    # spawn(4): child i depends only on i, so adding a stream never changes the others
+    ss_sample, ss_plan, ss_shake, ss_keep = task.seed_sequence(cfg.sweep.seed).spawn(4)
     obj = load_object(cfg.object_source(task.object), scale=cfg.objects.scale,
                       density=cfg.objects.density)
     samples = obj.surface_samples(cfg.planner.samples, cfg.planner.sample_method,
@@ -156,9 +157,13 @@ def _plan_score_shake(cfg: ExperimentConfig, task: Task, paths: dict[str, Path])
     t = time.perf_counter()
     gs = plan_grasps(obj, samples, task.strategy, mu_plan, np.random.default_rng(ss_plan),
                      time_limit_s=pl.time_limit_s, max_grasps=pl.max_grasps or None,
-                     max_iterations=pl.max_iterations, prefilter=pl.prefilter,
+                     max_iterations=pl.budget(task.strategy), prefilter=pl.prefilter,
                      cone_edges=cfg.friction.cone_edges, seed=cfg.sweep.seed)
     plan_s = time.perf_counter() - t
+    found = len(gs)
+    if pl.keep_grasps and found > pl.keep_grasps:  # a uniform subset, spread over the run
+        keep = np.random.default_rng(ss_keep).choice(found, pl.keep_grasps, replace=False)
+        gs = gs.subset(np.sort(keep))
     t = time.perf_counter()
     scores = score_grasps(gs.points, gs.normals, obj.center_mass, obj.rho, mu=mu_metric,
                           cone_edges=cfg.friction.cone_edges)
@@ -209,7 +214,7 @@ def _plan_score_shake(cfg: ExperimentConfig, task: Task, paths: dict[str, Path])
     st = dict(gs.stats)
     return {"grasps": len(gs), "trials": len(trials), "plan_s": plan_s, "score_s": score_s,
             "shake_s": shake_s, "candidates": st.get("candidates"),
-            "prefilter_passed": st.get("prefilter_passed"), "found": st.get("found"),
+            "prefilter_passed": st.get("prefilter_passed"), "found": found,
             "stopped_by": st.get("stopped_by"), "planner_time_s": st.get("time_s")}
 
 
@@ -519,6 +524,7 @@ def summarize(cfg: ExperimentConfig, tasks: list[Task], grasps, timings):
                "tasks_time_capped": int((tm["stopped_by"] == STOP_TIME).sum()),
                "candidates": int(pd.to_numeric(tm["candidates"], errors="coerce")
                                  .fillna(0).sum()),
+               "found": int(pd.to_numeric(tm["found"], errors="coerce").fillna(0).sum()),
                "grasps": n}
         fc = g["force_closure"].astype(bool).to_numpy() if n else np.zeros(0, bool)
         row["fc_ratio"] = float(fc.mean()) if n else np.nan

@@ -56,6 +56,12 @@ CASES = [
     ("[simulation]\ntimestep_s = true\n", None, ["simulation.timestep_s", "expected a number"]),
     ("[disturbances]\nmode = \"wiggle\"\n", None, ["disturbances.mode"]),
     ("[decomposition]\nthreshold = 7.0\n", None, ["decomposition.threshold"]),
+    ("", ("max_iterations = 10", "max_iterations = 10\niterations = {random4sp = 0}"),
+     ["planner.iterations.random4sp", "out of range", "> 0"]),
+    ("", ("max_iterations = 10", "max_iterations = 10\niterations = {near_cm = 5}"),
+     ["planner.iterations.near_cm", "not a strategy of this sweep", "uniform, random4sp"]),
+    ("", ("max_iterations = 10", "max_iterations = 10\nkeep_grasps = -3"),
+     ["planner.keep_grasps", "out of range"]),
     ("", ('executor = "local"', ""), []),  # placeholder replaced below
 ]
 CASES[-1] = ("", ('name = "cfgtest"', 'name = "cfgtest"\nexecutor = "spark"'),
@@ -78,8 +84,10 @@ def test_config_error_names_key_and_starts_no_work(tmp_path, capsys, extra, repl
 
 
 def test_valid_config_round_trips_through_resolved_toml(tmp_path):
-    cfg = load_config(_write(tmp_path, "[simulation]\nwindow_s = 0.25\n"))
+    cfg = load_config(_write(tmp_path, "[simulation]\nwindow_s = 0.25\n", replace=(
+        "max_iterations = 10", "max_iterations = 10\niterations = {random4sp = 40}")))
     assert dict(cfg.simulation)["window_s"] == 0.25
+    assert cfg.planner.budget("random4sp") == 40 and cfg.planner.budget("uniform") == 10
     assert dict(cfg.simulation)["grip_force_n"] > 0  # defaults filled in
     text = to_toml(cfg)
     again = config_from_dict(tomllib.loads(text), base_dir=cfg.base_dir)

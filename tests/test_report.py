@@ -112,7 +112,7 @@ def _synthetic(tmp_path, rng, n=60, held_all=None):
         .to_csv(tmp_path / "trials.csv", index=False)
     pd.DataFrame({"task_id": ["box__uniform__mu0.5__r000", "box__random4sp__mu0.5__r000"],
                   "object": "box", "strategy": ["uniform", "random4sp"], "mu": 0.5,
-                  "repetition": 0, "status": "ok", "candidates": [10, 500],
+                  "repetition": 0, "status": "ok", "candidates": [10, 500], "found": [30, 30],
                   "plan_s": [0.1, 0.2]}).to_csv(tmp_path / "timings.csv", index=False)
     return df
 
