@@ -191,6 +191,12 @@ def compute_numbers(tables: dict) -> dict:
         nums["confusion"] = {"fc_held": 0, "fc_not_held": 0, "not_fc_held": 0,
                              "not_fc_not_held": 0}
     nums["strategies"] = _strategy_rows(g, tm)
+    tr = tables["trials"]
+    if len(g) and "break_magnitude" in tr and tr["break_magnitude"].notna().any():
+        w = weakest_break(tr, g)
+        nums["bisect"] = {"grasps": int(len(w)),
+                          "spearman_eps_l1_weakest_break": _num(
+                              spearman(w["eps_l1"], w["break_magnitude"]))}
     return nums
 
 
@@ -307,7 +313,12 @@ def plot_eps_by_strategy(g, path: Path) -> bool:
 
 
 def plot_breaking(g, trials, grip_force_n: float | None, path: Path) -> bool:
-    """Bisection mode: breaking magnitude (N) vs ε_L1 · grip force, one point per trial."""
+    """Bisection mode: breaking magnitude vs ε_L1 · grip force, one point per direction.
+
+    shake.py's ``break_magnitude`` is relative to the grip force in the rho-scaled wrench
+    space of the metrics, so ``break_magnitude * grip`` (N) is comparable with ``ε * grip``;
+    directions that never broke up to ``bisect_max`` (NaN) are left out.
+    """
     if "break_magnitude" not in trials or not trials["break_magnitude"].notna().any():
         return False
     key = ["task_id", "grasp_id"]
@@ -317,16 +328,28 @@ def plot_breaking(g, trials, grip_force_n: float | None, path: Path) -> bool:
     grip = grip_force_n or 1.0
     for s in dict.fromkeys(m["strategy"]):
         d = m[m["strategy"] == s]
-        ax.scatter(d["eps_l1"] * grip, d["break_magnitude"], s=8, label=s, alpha=0.6)
+        ax.scatter(d["eps_l1"] * grip, d["break_magnitude"] * grip, s=8, label=s, alpha=0.6)
+    weakest = weakest_break(trials, g)  # ε is a min over directions: compare like with like
+    ax.scatter(weakest["eps_l1"] * grip, weakest["break_magnitude"] * grip, s=30,
+               facecolors="none", edgecolors="k", label="weakest direction per grasp")
     lim = float(np.nanmax(m["eps_l1"] * grip)) if len(m) else 1.0
     ax.plot([0, lim], [0, lim], "k:", lw=0.8, label="break = ε·grip")
     ax.set_xlabel("ε_L1 × grip force (N)")
-    ax.set_ylabel("simulated breaking magnitude")
+    ax.set_ylabel("simulated breaking magnitude × grip force (N)")
     ax.legend()
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
     return True
+
+
+def weakest_break(trials, g):
+    """Per grasp: the smallest breaking magnitude over its directions, with its ε_L1."""
+    key = ["task_id", "grasp_id"]
+    if "break_magnitude" not in trials or not len(trials):
+        return g.iloc[0:0].assign(break_magnitude=np.zeros(0))
+    w = trials.groupby(key, sort=False)["break_magnitude"].min().reset_index()
+    return w.merge(g[key + ["eps_l1", "strategy"]], on=key).dropna(subset=["break_magnitude"])
 
 
 def plot_best_worst(g, object_sources: dict[str, str], path: Path, mu: float | None = None,
@@ -466,6 +489,11 @@ def _markdown(out_dir: Path, nums: dict, tables: dict, plots: dict) -> str:
     for name, title in titles.items():
         if name in plots:
             L += [f"### {title}", "", f"![{title}]({name})", ""]
+    if "bisect" in nums:
+        b = nums["bisect"]
+        L += [f"Bisection: Spearman ρ between ε_L1 and each grasp's weakest-direction "
+              f"breaking magnitude: {_f(b['spearman_eps_l1_weakest_break'])} "
+              f"({b['grasps']} grasps).", ""]
     if "breaking_vs_eps.png" not in plots:
         L += ["(No breaking-magnitude plot: disturbances.mode was not \"bisect\".)", ""]
     L += ["Files: grasps.csv, trials.csv, summary.csv (deterministic), timings.csv "

@@ -172,3 +172,21 @@ def test_report_on_a_folder_without_tables_is_refused(tmp_path):
     from harness.errors import HarnessError
     with pytest.raises(HarnessError, match="no grasps.csv"):
         write_report(tmp_path)
+
+
+def test_bisection_numbers_use_each_grasps_weakest_direction(tmp_path, rng):
+    from scipy.stats import spearmanr
+    df = _synthetic(tmp_path, rng, n=20)
+    tr = pd.DataFrame({"task_id": np.repeat(df["task_id"], 3),
+                       "grasp_id": np.repeat(df["grasp_id"], 3), "held": True})
+    brk = np.repeat(df["eps_l1"].to_numpy(), 3) * 4 + rng.random(len(tr))
+    brk[::7] = np.nan  # directions that never broke are ignored
+    tr["break_magnitude"] = brk
+    tr.to_csv(tmp_path / "trials.csv", index=False)
+    nums = write_report(tmp_path)
+    weakest = tr.groupby(["task_id", "grasp_id"], sort=False)["break_magnitude"].min()
+    eps = df.set_index(["task_id", "grasp_id"]).loc[weakest.index, "eps_l1"]
+    assert nums["bisect"]["grasps"] == len(df)
+    assert nums["bisect"]["spearman_eps_l1_weakest_break"] == pytest.approx(
+        spearmanr(eps, weakest).statistic)
+    assert (tmp_path / "breaking_vs_eps.png").stat().st_size > 2000
