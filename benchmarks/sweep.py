@@ -28,7 +28,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--config", default=str(ROOT / "experiments" / "quickstart.toml"))
     ap.add_argument("--full", action="store_true",
-                    help="the config as written (default: 1 repetition, 6 grasps per task)")
+                    help="the config as written (default: 1 repetition, 6 grasps shaken per task)")
     ap.add_argument("--repeats", type=int, default=3)
     args = ap.parse_args(argv)
 
@@ -38,12 +38,13 @@ def main(argv: list[str] | None = None) -> int:
     if not args.full:
         cfg = dataclasses.replace(
             cfg, sweep=dataclasses.replace(cfg.sweep, repetitions=1),
-            planner=dataclasses.replace(cfg.planner, max_grasps=6))
+            planner=dataclasses.replace(cfg.planner, keep_grasps=6))
     tmp = Path(tempfile.mkdtemp(prefix="bench-sweep-"))
     os.environ.setdefault("HARNESS_CACHE_DIR", str(tmp / "cache"))
     modes = [("local", 1), ("local", 2), ("dask", 2)]
-    print(f"config: {args.config} ({'full' if args.full else 'reduced: 1 repetition, 6 grasps'}"
-          f"), {os.cpu_count()} cores, {args.repeats} run(s) per mode", flush=True)
+    what = "full" if args.full else "reduced: 1 repetition, keep_grasps 6"
+    print(f"config: {args.config} ({what}), {os.cpu_count()} cores, {args.repeats} run(s) "
+          "per mode", flush=True)
     run_sweep(cfg, out_dir=tmp / "warm", workers=1, progress=False, report=False)
     walls: dict[tuple[str, int], list[float]] = {m: [] for m in modes}
     grasps = None

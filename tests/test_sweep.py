@@ -86,6 +86,20 @@ def test_progress_plain_lines_when_not_a_terminal():
     assert "[3/3]" in lines[1] and "FAILED (boom)" in lines[1]
 
 
+def test_progress_bar_with_eta_on_a_terminal():
+    class Tty(io.StringIO):
+        def isatty(self) -> bool:
+            return True
+
+    buf = Tty()
+    bar = Progress(2, stream=buf)
+    bar.update({"task_id": "a", "status": "ok", "total_s": 1.0})
+    bar.update({"task_id": "b", "status": "ok", "total_s": 1.0})
+    out = buf.getvalue()
+    assert out.startswith("\r[") and "1/2 tasks" in out and "2/2 tasks" in out
+    assert "ETA" in out and out.endswith("\n") and "harness run: [" not in out
+
+
 # ---------------------------------------------------------------------------------------
 # real sweeps (slow): one worker, two processes, Dask LocalCluster, kill -9 + resume
 # ---------------------------------------------------------------------------------------
