@@ -26,6 +26,8 @@ from pathlib import Path
 import numpy as np
 
 METHODS = ("uniform", "near_cm", "medial_point", "random4sp")
+SHORT = {"uniform": "uniform", "near_cm": "near_cm", "medial_point": "medial",
+         "random4sp": "rand4sp"}
 
 
 def parse_args(argv=None):
@@ -43,7 +45,8 @@ def parse_args(argv=None):
     p.add_argument("--max-members", type=int, default=64,
                    help="concurrent planner cap on cone members per point (0 = none)")
     p.add_argument("--borst-candidates", type=int, default=2000,
-                   help="random candidates per primitive for Borst's statistic (2000)")
+                   help="random candidates per primitive for Borst's statistic (2000; "
+                        "0 skips it)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", default="results/benchmarks", help="output folder")
     return p.parse_args(argv)
@@ -150,7 +153,7 @@ def plots(runs_df, eps_df, out: Path) -> None:
         data = [eps_df[(eps_df["object"] == o) & (eps_df["method"] == m)]["eps_l1"].to_numpy()
                 for m in METHODS]
         ax.boxplot([d if len(d) else [np.nan] for d in data], showfliers=False)
-        ax.set_xticks(range(1, len(METHODS) + 1), [m[:7] for m in METHODS], rotation=60)
+        ax.set_xticks(range(1, len(METHODS) + 1), [SHORT[m] for m in METHODS], rotation=60)
         ax.set_title(o)
     axes[0].set_ylabel("eps_l1 (8-edge cones)")
     fig.tight_layout()
@@ -199,6 +202,8 @@ def main(argv=None) -> int:
         print(f"  {o:10s} {best_count[o]:13s} {best_eps[o]:13s} {fewest[o]}")
     print(f"(experiment {time.perf_counter() - t0:.0f} s)")
 
+    if args.borst_candidates <= 0:
+        return 0
     prims = [(o, s) for o, s in objects if o.name in PRIMITIVES] or [
         (load_object(n), load_object(n).surface_samples(args.facets)) for n in PRIMITIVES]
     rnd = [(o, o.surface_samples(args.facets, method="random", seed=args.seed))

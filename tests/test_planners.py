@@ -261,6 +261,8 @@ def test_bad_input_is_refused(objects):
         plan_grasps(obj, few, "near_cm", 0.5, rng)
     with pytest.raises(PlannerError, match="max_grasps"):
         plan_grasps(obj, s, "near_cm", 0.5, rng, max_grasps=0)
+    with pytest.raises(PlannerError, match="valid: cone_edges, angle_margin"):
+        plan_grasps(obj, s, "near_cm", 0.5, rng, max_member=3)
     from harness.planners.planner import half_angle_check
     with pytest.raises(PlannerError, match=r"\(0, 90\)"):
         half_angle_check(90.0)

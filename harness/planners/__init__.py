@@ -7,6 +7,8 @@ registry in planner.py.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from harness.planners.planner import (
@@ -18,6 +20,10 @@ from harness.planners.planner import (
     register_planner,
 )
 
+if TYPE_CHECKING:
+    from harness.grasps import GraspSet
+    from harness.objects import ObjectModel, SurfaceSamples
+
 STRATEGIES = ("uniform", "near_cm", "medial_point", "random4sp")
 CONCURRENT_OPTIONS = frozenset({"max_members", "angle_margin", "span_margin"})
 RANDOM4SP_OPTIONS = frozenset({"test_batch"})
@@ -26,10 +32,11 @@ __all__ = ["STRATEGIES", "Planner", "get_planner", "register_planner", "plan_gra
            "STOP_TIME", "STOP_GRASPS", "STOP_ITERATIONS"]
 
 
-def plan_grasps(obj, samples, strategy: str, mu: float, rng: np.random.Generator,
+def plan_grasps(obj: ObjectModel, samples: SurfaceSamples, strategy: str, mu: float,
+                rng: np.random.Generator,
                 time_limit_s: float = 0.5, max_grasps: int | None = None,
                 max_iterations: int | None = None, prefilter: bool = True,
-                cone_edges: int = 8, seed: int | None = None, **options):
+                cone_edges: int = 8, seed: int | None = None, **options) -> GraspSet:
     """Plan four-contact grasps on ``obj`` (an ObjectModel) from its ``samples``.
 
     strategy: one of STRATEGIES. mu: Coulomb coefficient (> 0). rng: the Generator all
@@ -40,7 +47,7 @@ def plan_grasps(obj, samples, strategy: str, mu: float, rng: np.random.Generator
     the linearisation the grasps must be force closure under. seed: recorded in the
     GraspSet. Further ``options`` go to the planner's constructor (concurrent:
     max_members, angle_margin, span_margin; random4sp: test_batch; the other family's
-    are ignored, so one call works for every strategy; unknown names raise TypeError).
+    are ignored, so one call works for every strategy; unknown names: PlannerError).
     Returns a GraspSet (possibly empty) with counters in ``stats``.
     """
     from harness.errors import PlannerError

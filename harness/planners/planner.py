@@ -22,10 +22,15 @@ import functools
 import time
 from abc import ABC, abstractmethod
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from harness.errors import PlannerError
+
+if TYPE_CHECKING:
+    from harness.grasps import GraspSet
+    from harness.objects import ObjectModel, SurfaceSamples
 
 STOP_TIME = "time_limit"
 STOP_GRASPS = "max_grasps"
@@ -58,7 +63,15 @@ def get_planner(strategy: str, **options) -> Planner:
     if strategy not in _REGISTRY:
         raise PlannerError(f"unknown planner strategy {strategy!r}; valid: "
                            f"{', '.join(_REGISTRY)}")
-    return _REGISTRY[strategy](**options)
+    factory = _REGISTRY[strategy]
+    import inspect
+    params = [p for p in inspect.signature(factory.func).parameters if p not in ("self",
+                                                                             "strategy")]
+    unknown = sorted(set(options) - set(params))
+    if unknown:
+        raise PlannerError(f"unknown option(s) {', '.join(unknown)} for planner "
+                           f"{strategy!r}; valid: {', '.join(params)}")
+    return factory(**options)
 
 
 def _load_members() -> None:
@@ -173,9 +186,10 @@ class Planner(ABC):
     def __init__(self, strategy: str) -> None:
         self.strategy = strategy
 
-    def plan(self, obj, samples, mu: float, rng: np.random.Generator,
-             time_limit_s: float = 0.5, max_grasps: int | None = None,
-             max_iterations: int | None = None, seed: int | None = None):
+    def plan(self, obj: ObjectModel, samples: SurfaceSamples, mu: float,
+             rng: np.random.Generator, time_limit_s: float = 0.5,
+             max_grasps: int | None = None, max_iterations: int | None = None,
+             seed: int | None = None) -> GraspSet:
         """Plan grasps on ``obj`` from ``samples``; see the module docstring for stats."""
         from harness.grasps import GraspSet
         validate_inputs(samples, mu, time_limit_s, max_grasps, max_iterations)
