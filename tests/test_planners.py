@@ -209,6 +209,22 @@ def test_no_duplicates_sorted_indices_and_first_n_prefix(objects, strategy):
     assert np.array_equal(head.indices, idx[:n])
 
 
+def test_grasps_per_point_spreads_the_first_grasps(objects):
+    obj, s = objects["torus"]
+    kw = dict(time_limit_s=10, max_grasps=40, max_members=16)
+    one = plan_grasps(obj, s, "near_cm", 0.5, np.random.default_rng(0), **kw)
+    spread = plan_grasps(obj, s, "near_cm", 0.5, np.random.default_rng(0),
+                         grasps_per_point=5, **kw)
+    again = plan_grasps(obj, s, "near_cm", 0.5, np.random.default_rng(0),
+                        grasps_per_point=5, **kw)
+    assert len(one) == len(spread) == 40
+    assert len(np.unique(one.concurrent, axis=0)) == 1  # all from the first point
+    _, counts = np.unique(spread.concurrent, axis=0, return_counts=True)
+    assert len(counts) >= 8 and counts.max() <= 5
+    assert np.array_equal(spread.indices, again.indices)
+    assert _fc(obj, spread, 0.5).all()
+
+
 def test_duplicates_across_points_are_dropped(objects):
     """The same concurrent point twice yields its grasps once."""
     obj, s = objects["box"]

@@ -36,6 +36,9 @@ def register(sub) -> None:
                    help="random4sp: skip Borst's pre-filter")
     p.add_argument("--max-members", type=int, default=64,
                    help="concurrent: cap on cone members per point (0 = no cap)")
+    p.add_argument("--grasps-per-point", type=int, default=None, metavar="K",
+                   help="concurrent: keep a random K of each point's grasps (spreads a "
+                        "small --max-grasps over many concurrent points)")
     p.add_argument("--out", default=None, metavar="CSV", help="write the grasps here")
     p.set_defaults(handler=run)
 
@@ -53,7 +56,8 @@ def run(args) -> int:
     obj = load_object(args.object, scale=args.scale)
     samples = obj.surface_samples(args.samples, method=args.sample_method, seed=args.seed)
     rng = np.random.default_rng(np.random.SeedSequence(args.seed))
-    options = {} if args.strategy == "random4sp" else {"max_members": args.max_members}
+    options = ({} if args.strategy == "random4sp" else
+               {"max_members": args.max_members, "grasps_per_point": args.grasps_per_point})
     gs = plan_grasps(obj, samples, args.strategy, mu, rng, time_limit_s=args.time_limit,
                      max_grasps=args.max_grasps, max_iterations=args.max_iterations,
                      prefilter=not args.no_prefilter, cone_edges=args.cone_edges,

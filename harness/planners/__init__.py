@@ -25,7 +25,8 @@ if TYPE_CHECKING:
     from harness.objects import ObjectModel, SurfaceSamples
 
 STRATEGIES = ("uniform", "near_cm", "medial_point", "random4sp")
-CONCURRENT_OPTIONS = frozenset({"max_members", "angle_margin", "span_margin"})
+CONCURRENT_OPTIONS = frozenset({"max_members", "angle_margin", "span_margin",
+                                "grasps_per_point"})
 RANDOM4SP_OPTIONS = frozenset({"test_batch"})
 
 __all__ = ["STRATEGIES", "Planner", "get_planner", "register_planner", "plan_grasps",
@@ -46,8 +47,9 @@ def plan_grasps(obj: ObjectModel, samples: SurfaceSamples, strategy: str, mu: fl
     deterministic budget). prefilter: Borst's pre-filter (random4sp only). cone_edges:
     the linearisation the grasps must be force closure under. seed: recorded in the
     GraspSet. Further ``options`` go to the planner's constructor (concurrent:
-    max_members, angle_margin, span_margin; random4sp: test_batch; the other family's
-    are ignored, so one call works for every strategy; unknown names: PlannerError).
+    max_members, angle_margin, span_margin, grasps_per_point; random4sp: test_batch);
+    the other family's are ignored, so one call works for every strategy; unknown
+    names raise PlannerError.
     Returns a GraspSet (possibly empty) with counters in ``stats``.
     """
     from harness.errors import PlannerError

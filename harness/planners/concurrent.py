@@ -154,10 +154,15 @@ class ConcurrentPlanner(Planner):
                   stats["members_capped"]); None for no cap. Bounds memory and keeps a
                   single point (e.g. a sphere's centre, where every sample qualifies and
                   C(800,4) ~ 1.7e10) from eating the whole budget; 0 also means no cap.
+    grasps_per_point: keep at most this many grasps per concurrent point, a uniform
+                  random subset of its enumeration (None: all). The first grasps of one
+                  point share a concurrent point and often three contacts; with a small
+                  ``max_grasps`` (sweeps) this spreads the result over many points.
     """
 
     def __init__(self, strategy: str, cone_edges: int = 8, angle_margin: float = 0.01,
-                 span_margin: float = 1e-3, max_members: int | None = 64) -> None:
+                 span_margin: float = 1e-3, max_members: int | None = 64,
+                 grasps_per_point: int | None = None) -> None:
         if strategy not in CONCURRENT_STRATEGIES:
             raise PlannerError(f"unknown concurrent strategy {strategy!r}; valid: "
                                f"{', '.join(CONCURRENT_STRATEGIES)}")
@@ -175,6 +180,9 @@ class ConcurrentPlanner(Planner):
         self.angle_margin = float(angle_margin)
         self.span_margin = float(span_margin)
         self.max_members = None if not max_members else int(max_members)
+        if grasps_per_point is not None and int(grasps_per_point) < 1:
+            raise PlannerError(f"grasps_per_point must be >= 1 or None, got {grasps_per_point}")
+        self.grasps_per_point = None if grasps_per_point is None else int(grasps_per_point)
 
     def effective_mu(self, mu: float) -> float:
         """Coefficient of the circle inscribed in the m-edge inscribed polygon, shrunk."""
@@ -208,7 +216,8 @@ class ConcurrentPlanner(Planner):
         sample_point, stats = self._point_sampler(obj, samples)
         stats.update(candidates=0, prefilter_passed=0, empty_points=0, members_capped=0,
                      cone_edges=self.cone_edges, mu_effective=mu_eff,
-                     max_members=self.max_members or 0)
+                     max_members=self.max_members or 0,
+                     grasps_per_point=self.grasps_per_point or 0)
         members_total = 0
         stopped = STOP_TIME
         timed_out = False
@@ -231,14 +240,26 @@ class ConcurrentPlanner(Planner):
                 order = order[: self.max_members]
                 stats["members_capped"] += 1
             idx, v = idx[order], v[order]
+            kept = []
             for quads, tested in spanning_quadruples(v, self.span_margin):
                 stats["prefilter_passed"] += tested
-                acc.add(idx[quads], concurrent=p)
-                if acc.full:
-                    break
+                if self.grasps_per_point is None:
+                    acc.add(idx[quads], concurrent=p)
+                    if acc.full:
+                        break
+                else:
+                    kept.append(quads)
                 if acc.time_up(deadline):  # safety cap, between chunks
                     timed_out = True
                     break
+            if kept and not timed_out:
+                # A uniform random subset of this point's grasps, in generation order.
+                quads = np.concatenate(kept)
+                if len(quads) > self.grasps_per_point:
+                    pick = np.sort(rng.choice(len(quads), self.grasps_per_point,
+                                              replace=False))
+                    quads = quads[pick]
+                acc.add(idx[quads], concurrent=p)
         stats["stopped_by"] = stopped
         stats["mean_members"] = members_total / max(stats["candidates"], 1)
         return stats
