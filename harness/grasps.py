@@ -87,8 +87,8 @@ class GraspSet:
         }
         for i, col in enumerate(INDEX_COLUMNS):
             data[col] = self.indices[:, i]
-        data.update(dict(zip(POINT_COLUMNS, self.points.reshape(g, -1).T, strict=True)))
-        data.update(dict(zip(NORMAL_COLUMNS, self.normals.reshape(g, -1).T, strict=True)))
+        data.update(dict(zip(POINT_COLUMNS, self.points.reshape(g, 12).T, strict=True)))
+        data.update(dict(zip(NORMAL_COLUMNS, self.normals.reshape(g, 12).T, strict=True)))
         data.update(dict(zip(CONCURRENT_COLUMNS, self.concurrent.T, strict=True)))
         return pd.DataFrame(data, columns=GRASP_COLUMNS)
 

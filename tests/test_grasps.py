@@ -88,3 +88,11 @@ def test_unknown_object_is_exit_2(tmp_path, capsys):
     assert main(["score", "--object", "bx", "--random", "5", "--out",
                  str(tmp_path / "x.csv")]) == 2
     assert "built-ins:" in capsys.readouterr().err
+
+
+def test_empty_grasp_set_round_trips(tmp_path):
+    empty = GraspSet.empty(object="box", strategy="uniform", seed=0)
+    path = tmp_path / "empty.csv"
+    write_grasps(empty, path)
+    assert list(pd.read_csv(path).columns) == GRASP_COLUMNS
+    assert len(read_grasps(path)) == 0
