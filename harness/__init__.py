@@ -38,7 +38,11 @@ _EXPORTS = {
     "ShakeConfig": "harness.shake", "shake_grasps": "harness.shake",
     # sweeps and reports
     "load_config": "harness.config", "ExperimentConfig": "harness.config",
-    "run_sweep": "harness.sweep", "write_report": "harness.report",
+    "config_from_dict": "harness.config", "to_toml": "harness.config",
+    "run_sweep": "harness.sweep", "enumerate_tasks": "harness.sweep", "Task": "harness.sweep",
+    "SweepResult": "harness.sweep",
+    "write_report": "harness.report", "compute_numbers": "harness.report",
+    "auc": "harness.report", "roc_curve": "harness.report",
 }
 
 __all__ = sorted(_EXPORTS) + ["__version__"]
