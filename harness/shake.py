@@ -97,8 +97,8 @@ class ShakeConfig:
     settle_translation_tol_m: float = 0.001  # squeeze + release may move the object < 1 mm
     settle_rotation_tol_deg: float = 2.0
     grip_mode: str = "balanced"          # "balanced" (internal forces in equilibrium) | "equal"
-    friction_use: float = 0.7            # balanced forces stay within this fraction of mu
-    grip_force_bounds: tuple[float, float] = (0.25, 2.0)  # balanced normals, x grip
+    friction_use: float = 0.9            # balanced forces stay within this fraction of mu
+    grip_force_bounds: tuple[float, float] = (0.1, 2.5)  # balanced normals, x grip
     force_correction_max_m: float = 0.001  # the one force-feedback step moves targets <= this
     min_contact_force_ratio: float = 0.25  # each fingertip must press >= this x its force
     leave_factor: float = 2.0            # stop a trial once past this x tolerance
