@@ -36,9 +36,11 @@ STOP_TIME = "time_limit"
 STOP_GRASPS = "max_grasps"
 STOP_ITERATIONS = "max_iterations"
 
-# Building the GraspSet (gathering points and normals) costs about this per grasp; the
-# run stops that much before the deadline so the time limit holds for the whole call.
-FINALIZE_S_PER_GRASP = 6e-7
+# Building the GraspSet from the accumulator's buffers costs about this per grasp (the
+# GraspSet copies nothing that is already contiguous); the run stops that much before
+# the deadline so the time limit holds for the whole call.
+FINALIZE_S_PER_GRASP = 2e-8
+INITIAL_CAPACITY = 1 << 20  # grasps (~250 MB of address space, touched only as used)
 
 _REGISTRY: dict[str, Callable[..., Planner]] = {}
 
@@ -126,19 +128,29 @@ class GraspAccumulator:
     """Collects grasps in generation order, dropping duplicates (unordered index sets).
 
     Indices are sorted ascending within a grasp. A Python set of int64 keys gives O(1)
-    membership across iterations, used through C-level set operations (no per-grasp loop).
+    membership across iterations, used through C-level set operations (no per-grasp
+    loop). Rows go into preallocated buffers (doubling when full), with the contact
+    points and normals gathered as grasps arrive, so the GraspSet at the end is a view
+    of the buffers (no copy after the deadline: the time limit holds for the whole
+    call).
     """
 
-    def __init__(self, n_samples: int, max_grasps: int | None) -> None:
+    def __init__(self, n_samples: int, max_grasps: int | None, points=None,
+                 normals=None) -> None:
         if n_samples > 55000:  # n^4 must fit in int64
             raise PlannerError(f"{n_samples} surface samples are too many for the grasp "
                                "key; use at most 55000")
         self.n = int(n_samples)
         self.max_grasps = None if max_grasps is None else int(max_grasps)
         self._seen: set[int] = set()
-        self._idx: list[np.ndarray] = []
-        self._con: list[np.ndarray] = []
+        self._points, self._normals = points, normals
         self.count = 0
+        self._cap = 0
+        self._idx = np.zeros((0, 4), np.int64)
+        self._pts = np.zeros((0, 4, 3))
+        self._nrm = np.zeros((0, 4, 3))
+        self._con = np.zeros((0, 3))
+        self._has_con = False
 
     def time_up(self, deadline: float) -> bool:
         """True once the deadline, less the time to build the GraspSet, has passed."""
@@ -147,6 +159,23 @@ class GraspAccumulator:
     @property
     def full(self) -> bool:
         return self.max_grasps is not None and self.count >= self.max_grasps
+
+    def _reserve(self, extra: int) -> None:
+        need = self.count + extra
+        if need <= self._cap:
+            return
+        # The first allocation is large but lazy (np.empty: the OS maps pages only as
+        # rows are written), so growth copies, which would land after a time check,
+        # are rare.
+        cap = max(need, 2 * self._cap, INITIAL_CAPACITY)
+        if self.max_grasps is not None:
+            cap = min(cap, max(self.max_grasps, need))
+        for name in ("_idx", "_pts", "_nrm", "_con"):
+            old = getattr(self, name)
+            buf = np.empty((cap,) + old.shape[1:], old.dtype)
+            buf[: self.count] = old[: self.count]
+            setattr(self, name, buf)
+        self._cap = cap
 
     def add(self, idx: np.ndarray, concurrent: np.ndarray | None = None) -> int:
         """Add (B, 4) index rows (any order within a row); returns how many were new."""
@@ -158,26 +187,38 @@ class GraspAccumulator:
         _, first = np.unique(keys, return_index=True)
         first.sort()
         seen = self._seen
-        klist = keys[first].tolist()
-        dup = seen.intersection(klist)  # C-speed set ops; usually empty
+        dup = seen.intersection(keys[first].tolist())  # C-speed set ops; usually empty
         keep = first if not dup else first[~np.isin(keys[first], np.fromiter(dup, np.int64))]
         if self.max_grasps is not None:
             keep = keep[: self.max_grasps - self.count]
-        if len(keep) == 0:
+        k = len(keep)
+        if k == 0:
             return 0
         seen.update(keys[keep].tolist())
-        self._idx.append(idx[keep])
+        self._reserve(k)
+        rows = slice(self.count, self.count + k)
+        sel = idx[keep]
+        self._idx[rows] = sel
+        if self._points is not None:
+            self._pts[rows] = self._points[sel]
+            self._nrm[rows] = self._normals[sel]
         if concurrent is not None:
-            self._con.append(np.broadcast_to(np.asarray(concurrent, float),
-                                             (len(idx), 3))[keep])
-        self.count += len(keep)
-        return len(keep)
+            self._has_con = True
+            self._con[rows] = np.asarray(concurrent, float)
+        else:
+            self._con[rows] = np.nan
+        self.count += k
+        return k
 
     def indices(self) -> np.ndarray:
-        return np.concatenate(self._idx) if self._idx else np.zeros((0, 4), np.int64)
+        return self._idx[: self.count]
+
+    def contacts(self) -> tuple[np.ndarray, np.ndarray]:
+        """(G, 4, 3) points and outward normals of the collected grasps."""
+        return self._pts[: self.count], self._nrm[: self.count]
 
     def concurrent(self) -> np.ndarray | None:
-        return np.concatenate(self._con) if self._con else None
+        return self._con[: self.count] if self._has_con else None
 
 
 class Planner(ABC):
@@ -198,13 +239,14 @@ class Planner(ABC):
                                " use numpy.random.default_rng(seed)")
         t0 = time.perf_counter()
         deadline = t0 + float(time_limit_s)
-        acc = GraspAccumulator(len(samples.points), max_grasps)
+        acc = GraspAccumulator(len(samples.points), max_grasps,
+                               np.asarray(samples.points, float),
+                               np.asarray(samples.normals, float))
         stats = self._run(obj, samples, float(mu), rng, deadline, acc,
                           None if max_iterations is None else int(max_iterations))
         idx = acc.indices()
         con = acc.concurrent()
-        pts = np.asarray(samples.points)[idx]
-        nrm = np.asarray(samples.normals)[idx]
+        pts, nrm = acc.contacts()
         stats = dict(stats)
         stats["found"] = len(idx)
         stats["time_s"] = time.perf_counter() - t0
