@@ -33,7 +33,7 @@ def _fc_grasps(obj, count: int, seed: int = 0):
     from harness.metrics import score_grasps
     ss = obj.surface_samples(400, seed=0)
     rng = np.random.default_rng(seed)
-    idx = rng.integers(0, len(ss), (400 * count, 4))
+    idx = rng.integers(0, len(ss), (150 * count, 4))
     sc = score_grasps(ss.points[idx], ss.normals[idx], obj.center_mass, obj.rho, mu=0.5)
     order = np.flatnonzero(sc.force_closure & (sc.eps_l1 > 0.02))[:count]
     return GraspSet(idx[order], ss.points[idx[order]], ss.normals[idx[order]], object=obj.name)

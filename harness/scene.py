@@ -213,7 +213,6 @@ def build_scene(obj, grasp_points, grasp_normals, config=None, decomposition=Non
 
     grasp_points (4, 3) m and grasp_normals (4, 3) outward unit, object frame.
     """
-    import mujoco
 
     if config is None:
         from harness.shake import ShakeConfig

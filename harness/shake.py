@@ -36,7 +36,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from harness.errors import ConfigError, SimulationError
+from harness.errors import ConfigError
 
 AXIS_LABELS = ("+fx", "-fx", "+fy", "-fy", "+fz", "-fz", "+tx", "-tx", "+ty", "-ty", "+tz", "-tz")
 MODES = ("fixed", "bisect")
@@ -595,11 +595,10 @@ def shake_grasps(obj, grasps, config: ShakeConfig = ShakeConfig(),
     for g in range(len(grasps)):
         gid = int(grasps.grasp_ids[g])
         dirs, labels = disturbance_directions(config, gid)
-        try:
-            sim, rec = settle_grasp(sobj, grasps.points[g], grasps.normals[g], config,
-                                    decomposition)
-        except SimulationError:
-            raise
+        # (A scene that cannot compile raises SimulationError: that is the object's
+        # fault, not the grasp's; every grasp-level failure becomes a status instead.)
+        sim, rec = settle_grasp(sobj, grasps.points[g], grasps.normals[g], config,
+                                decomposition)
         base = {"grasp_id": gid, "settle_translation_m": rec["settle_translation_m"],
                 "settle_rotation_deg": rec["settle_rotation_deg"],
                 "grip_force_min_n": rec["grip_force_min_n"],
@@ -622,12 +621,14 @@ def shake_grasps(obj, grasps, config: ShakeConfig = ShakeConfig(),
                     w = scaled_wrench(u, 0.0, config, rho)
                     rows.append(_row(base, di, labels[di], w, 0.0, _not_run(rec), math.nan))
                     continue
+                steps0 = sim.steps
                 lo, hi, res_lo, res_hi = _bisect(sim, u, config, rho)
+                # Measurements of the largest held trial (of the breaking one if none held).
                 res = dict(res_hi if res_lo is None else res_lo)
                 res["held"] = res_lo is not None
                 res["status"] = "held" if res_hi is None else res_hi["status"]
                 res["unstable"] = res_hi is not None and res_hi["unstable"]
-                res["sim_steps"] = (0 if res_lo is None else 0) + res.get("sim_steps", 0)
+                res["sim_steps"] = sim.steps - steps0   # all trials of this bisection
                 rows.append(_row(base, di, labels[di], scaled_wrench(u, lo, config, rho), lo,
                                  res, math.nan if res_hi is None else hi))
     df = pd.DataFrame(rows, columns=TRIAL_COLUMNS)

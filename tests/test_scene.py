@@ -29,6 +29,7 @@ def _l_shape_grasp(obj):
 @pytest.mark.parametrize("name", ["box", "l_shape"])
 def test_mass_inertia_and_com_equal_trimesh(name):
     import mujoco
+
     from harness.decomposition import decompose
     obj = load_object(name)
     p, n = _l_shape_grasp(obj)

@@ -15,8 +15,15 @@ from harness.errors import ConfigError
 from harness.grasps import GraspSet, read_grasps, write_grasps
 from harness.metrics import score_grasps
 from harness.objects import load_object
-from harness.shake import (AXIS_LABELS, TRIAL_COLUMNS, ShakeConfig, disturbance_directions,
-                           grip_forces, settle_grasp, shake_grasps)
+from harness.shake import (
+    AXIS_LABELS,
+    TRIAL_COLUMNS,
+    ShakeConfig,
+    disturbance_directions,
+    grip_forces,
+    settle_grasp,
+    shake_grasps,
+)
 from harness.testing import assert_arrays_close, assert_finite
 
 # Two opposing pairs on the box's +-x faces (box 10 x 6 x 4 cm, com at the origin).
