@@ -110,7 +110,7 @@ def main() -> None:
     results = []
     for run in range(args.runs):
         wall = trial_wall = bare_t = bare_s = 0.0
-        n_trials = n_held = steps_t = steps_s = 0
+        n_trials = n_sim = n_held = steps_t = steps_s = 0
         statuses: dict[str, int] = {}
         for o in objs:
             gs = sets[o.name]
@@ -118,26 +118,31 @@ def main() -> None:
             df = shake_grasps(o, gs, cfg, decs[o.name])
             wall += time.perf_counter() - t0
             n_trials += len(df)
+            n_sim += int((df.sim_steps > 0).sum())
             n_held += int(df.held.sum())
             for k, v in df.status.value_counts().items():
                 statuses[k] = statuses.get(k, 0) + int(v)
             trial_wall += _trial_seconds(o, gs, cfg, decs[o.name])
             bt, bs, nt, ns = _bare_seconds(o, gs, df, cfg, decs[o.name])
             bare_t, bare_s, steps_t, steps_s = bare_t + bt, bare_s + bs, steps_t + nt, steps_s + ns
-        r = {"trials_per_s": n_trials / wall, "trial_overhead": trial_wall / bare_t,
+        r = {"trials_per_s": n_trials / wall, "simulated_trials_per_s": n_sim / wall,
+             "trial_overhead": trial_wall / bare_t,
              "end_to_end_overhead": wall / (bare_t + bare_s),
              "us_per_step_bare": 1e6 * bare_t / steps_t,
-             "steps_per_trial": steps_t / n_trials, "trials": n_trials, "held": n_held}
+             "steps_per_trial": steps_t / max(n_sim, 1), "trials": n_trials, "held": n_held}
         results.append(r)
         print(f"run {run + 1}: {n_trials} trials in {wall:.2f} s = {r['trials_per_s']:.1f} "
-              f"trials/s; trial overhead {r['trial_overhead']:.3f}x; end-to-end "
+              f"trials/s ({r['simulated_trials_per_s']:.1f} simulated, the rest are rows of grasps "
+              f"that failed to settle); trial overhead {r['trial_overhead']:.3f}x; end-to-end "
               f"{r['end_to_end_overhead']:.3f}x; bare {r['us_per_step_bare']:.1f} us/step; "
-              f"{r['steps_per_trial']:.0f} steps/trial; statuses {statuses}")
+              f"{r['steps_per_trial']:.0f} steps/simulated trial; statuses {statuses}")
     med = {k: statistics.median(r[k] for r in results) for k in results[0]}
-    print(f"median of {args.runs}: {med['trials_per_s']:.1f} trials/s per core (target >= 200),"
-          f" trial overhead {med['trial_overhead']:.3f}x, end-to-end overhead "
+    print(f"median of {args.runs}: {med['trials_per_s']:.1f} trials/s per core (target >= 200;"
+          f" {med['simulated_trials_per_s']:.1f} simulated trials/s), trial overhead "
+          f"{med['trial_overhead']:.3f}x, end-to-end overhead "
           f"{med['end_to_end_overhead']:.3f}x (target <= 1.5), bare mj_step "
-          f"{med['us_per_step_bare']:.1f} us/step, {med['steps_per_trial']:.0f} steps/trial")
+          f"{med['us_per_step_bare']:.1f} us/step, {med['steps_per_trial']:.0f} steps per "
+          "simulated trial")
     print("reference: DexGraspBench ~18 trials/s per worker (full hand)")
 
 
