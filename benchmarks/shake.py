@@ -79,7 +79,7 @@ def _trial_seconds(obj, grasps, cfg, dec) -> float:
     total = 0.0
     for g in range(len(grasps)):
         sim, rec = settle_grasp(obj, grasps.points[g], grasps.normals[g], cfg, dec)
-        if rec["status"] != "held":
+        if rec["status"] != "settled":
             continue
         dirs, _ = disturbance_directions(cfg, int(grasps.grasp_ids[g]))
         t0 = time.perf_counter()

@@ -482,7 +482,7 @@ class _Sim:
         elif np.any(forces < c.min_contact_force_ratio * self.forces[:, 0]):
             status = "no_contact"
         else:
-            status = "held"
+            status = "settled"
         self.com_settled, self.quat_settled = com1, quat1
         self.state = np.zeros(mj.mj_stateSize(m, self.state_spec))
         mj.mj_getState(m, d, self.state, self.state_spec)
@@ -562,7 +562,8 @@ def _sim_object(obj, config: ShakeConfig):
 
 def settle_grasp(obj, points, normals, config: ShakeConfig = ShakeConfig(),
                  decomposition=None):
-    """Build and settle one grasp -> ``(_Sim, settle record)`` (for tests and the viewer)."""
+    """Build and settle one grasp -> ``(_Sim, settle record)``; record status is "settled"
+    or the grasp-level failure ("unstable", "settle_failed", "no_contact")."""
     from harness.scene import build_scene
     sobj = _sim_object(obj, config)
     model, info = build_scene(sobj, points, normals, config, decomposition)
@@ -604,7 +605,7 @@ def shake_grasps(obj, grasps, config: ShakeConfig = ShakeConfig(),
                 "grip_force_min_n": rec["grip_force_min_n"],
                 "grip_force_max_n": rec["grip_force_max_n"],
                 "grip_balanced": rec["grip_balanced"]}
-        failed = rec["status"] != "held"
+        failed = rec["status"] != "settled"
         if config.mode == "fixed":
             for di, u in enumerate(dirs):
                 for mi, mag in enumerate(config.magnitudes):

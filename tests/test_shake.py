@@ -67,7 +67,7 @@ def test_settle_moves_less_than_1mm_and_normal_force_is_the_grip(box, grip):
     import mujoco
     cfg = ShakeConfig(grip_force_n=grip)
     sim, rec = settle_grasp(box, BOX_P, BOX_N, cfg)
-    assert rec["status"] == "held" and rec["grip_balanced"]
+    assert rec["status"] == "settled" and rec["grip_balanced"]
     assert rec["settle_translation_m"] < 1e-3
     assert rec["settle_rotation_deg"] < 1.0
     # Steady normal force per fingertip from MuJoCo's contact forces (mj_contactForce).
