@@ -35,7 +35,10 @@ _EXPORTS = {
     "decompose": "harness.decomposition", "CoacdParams": "harness.decomposition",
     "ConvexDecomposition": "harness.decomposition",
     "build_scene": "harness.scene", "export_scene": "harness.scene",
+    "build_spec": "harness.scene", "SceneInfo": "harness.scene",
     "ShakeConfig": "harness.shake", "shake_grasps": "harness.shake",
+    "settle_grasp": "harness.shake", "grip_forces": "harness.shake",
+    "disturbance_directions": "harness.shake", "TRIAL_COLUMNS": "harness.shake",
     # sweeps and reports
     "load_config": "harness.config", "ExperimentConfig": "harness.config",
     "config_from_dict": "harness.config", "to_toml": "harness.config",

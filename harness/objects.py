@@ -161,6 +161,13 @@ class ObjectModel:
             return _random_samples(self.mesh, n, seed)
         return _facet_samples(self.mesh, n)
 
+    def with_density(self, density: float) -> ObjectModel:
+        """The same shape at another uniform density (mass and inertia scale with it)."""
+        if float(density) == self.density:
+            return self
+        return ObjectModel(self.name, self.mesh, float(density), self.source, self.warnings,
+                           self._mass_mesh)
+
     def describe(self) -> dict[str, object]:
         """One row for `harness objects`."""
         e = self.extents

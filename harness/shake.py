@@ -555,9 +555,7 @@ def _sim_object(obj, config: ShakeConfig):
     """The object at the protocol's density (same shape, mass scaled)."""
     if abs(obj.density - config.density) <= 1e-12 * config.density:
         return obj
-    from harness.objects import ObjectModel
-    return ObjectModel(obj.name, obj.mesh, config.density, obj.source, obj.warnings,
-                       obj._mass_mesh)
+    return obj.with_density(config.density)
 
 
 def settle_grasp(obj, points, normals, config: ShakeConfig = ShakeConfig(),

@@ -139,3 +139,11 @@ def test_random_samples_are_deterministic_per_seed_and_on_the_surface():
         o.surface_samples(3)
     with pytest.raises(MeshError, match="valid: facets, random"):
         o.surface_samples(100, "grid")
+
+
+def test_with_density_scales_mass_and_inertia_only():
+    a = load_object("l_shape")
+    b = a.with_density(2 * a.density)
+    assert b.mass == pytest.approx(2 * a.mass) and b.rho == a.rho
+    assert_arrays_close(b.inertia, 2 * a.inertia, rtol=1e-12)
+    assert_arrays_close(b.center_mass, a.center_mass, rtol=0, atol=1e-15)
