@@ -206,7 +206,7 @@ class ConcurrentPlanner(Planner):
             # balls so the run still counts its points and returns an empty result.
             centres = ma.centers
         return ((lambda rng: centres[rng.integers(len(centres))]),
-                {"medial_s": time.perf_counter() - t, "medial_valid": len(centres)})
+                {"medial_s": time.perf_counter() - t, "medial_valid": int(ma.valid.sum())})
 
     def _run(self, obj, samples, mu, rng, deadline, acc: GraspAccumulator, max_iterations):
         pts = np.asarray(samples.points, float)
