@@ -150,6 +150,8 @@ class ObjectModel:
         ``facets`` (seed 000): the mesh is refined (midpoint subdivision, exact on flat
         faces) until it has at least ``n`` faces, then decimated to about ``n`` faces;
         samples are the face centres with their outward face normals.
+        Decimated samples take their normal from the nearest face of the dense mesh (the
+        surface itself) and lie on that face's plane.
         ``random``: ``n`` area-weighted random points, deterministic for ``seed``.
         """
         n = int(n)
@@ -185,11 +187,19 @@ def _facet_samples(mesh, n: int) -> SurfaceSamples:
     # Subdivision is exact on flat faces; stop once within reach of n ("about n faces").
     while len(m.faces) < 0.6 * n:
         m = m.subdivide()
-    if len(m.faces) > 1.25 * n:
-        m = _decimate(m, n)
-    normals = np.asarray(m.face_normals)
-    keep = np.linalg.norm(normals, axis=1) > 0.5  # drop faces decimation made degenerate
-    return SurfaceSamples(np.asarray(m.triangles_center)[keep], normals[keep])
+    if len(m.faces) <= 1.25 * n:
+        return SurfaceSamples(np.asarray(m.triangles_center), np.asarray(m.face_normals))
+    coarse = _decimate(m, n)
+    centres = np.asarray(coarse.triangles_center)
+    centres = centres[np.linalg.norm(np.asarray(coarse.face_normals), axis=1) > 0.5]
+    # Quadric decimation tilts face normals (up to ~40 deg on the sphere): keep the
+    # decimated layout, but take each sample's normal from the nearest face of the dense
+    # (exact-surface) mesh and project the centre onto that face's plane.
+    from scipy.spatial import cKDTree
+    _, near = cKDTree(np.asarray(m.triangles_center)).query(centres)
+    normals = np.asarray(m.face_normals)[near]
+    offset = np.einsum("ij,ij->i", centres - np.asarray(m.triangles_center)[near], normals)
+    return SurfaceSamples(centres - offset[:, None] * normals, normals)
 
 
 def _decimate(mesh, n: int):

@@ -147,3 +147,12 @@ def test_with_density_scales_mass_and_inertia_only():
     assert b.mass == pytest.approx(2 * a.mass) and b.rho == a.rho
     assert_arrays_close(b.inertia, 2 * a.inertia, rtol=1e-12)
     assert_arrays_close(b.center_mass, a.center_mass, rtol=0, atol=1e-15)
+
+
+def test_decimated_sphere_facets_keep_radial_normals():
+    s = load_object("sphere").surface_samples(800)
+    radial = s.points / np.linalg.norm(s.points, axis=1, keepdims=True)
+    angle = np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", radial, s.normals), -1, 1)))
+    assert_finite(angle)
+    assert angle.max() < 5.0  # quadric decimation alone tilts them by up to ~40 deg
+    assert_arrays_close(np.linalg.norm(s.points, axis=1), np.full(len(s), 0.04), rtol=0.01)
