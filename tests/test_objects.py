@@ -71,6 +71,7 @@ def test_millimetre_mesh_is_refused_with_the_scale_hint(tmp_path):
     assert load_object(path, scale=0.001).mass == pytest.approx(0.12, rel=1e-9)
 
 
+@pytest.mark.filterwarnings("ignore:invalid value encountered:RuntimeWarning")
 def test_refusals_name_the_problem(tmp_path):
     with pytest.raises(UnknownObjectError, match="built-ins: box, cylinder"):
         load_object("bx")
