@@ -42,7 +42,7 @@ from typing import Any
 
 from harness.errors import ConfigError, HarnessError
 
-STRATEGY_NAMES = ("uniform", "near_cm", "medial_point", "random4sp")
+STRATEGY_NAMES = ("uniform", "near_cm", "medial_point", "random4sp", "random")
 EXECUTORS = ("local", "dask")
 SAMPLE_METHODS = ("facets", "random")
 SECTIONS = ("sweep", "objects", "planner", "friction", "simulation", "disturbances",
@@ -326,8 +326,8 @@ def _validate_planner(p: PlannerSection) -> None:
 
 def _strategies() -> tuple[str, ...]:
     try:
-        from harness.planners import STRATEGIES
-        return tuple(STRATEGIES)
+        from harness.planners import CONTROLS, STRATEGIES
+        return tuple(STRATEGIES) + tuple(CONTROLS)
     except ImportError:  # planners not installed yet: the documented names
         return STRATEGY_NAMES
 

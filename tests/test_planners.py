@@ -315,3 +315,22 @@ def test_cli_plan_writes_the_grasp_csv(tmp_path, capsys):
     assert main(["plan", "--object", "box", "--mu", "-1"]) == 2
     assert main(["plan", "--object", "box", "--half-angle", "90"]) == 2
     assert main(["plan", "--object", "box", "--time-limit", "0"]) == 2
+
+
+def test_random_control_keeps_fc_and_non_fc_candidates(objects):
+    """The 'random' control: Random4SP's candidates, unfiltered, both classes present."""
+    from harness.metrics import force_closure
+    obj, s = objects["l_shape"]
+    a = plan_grasps(obj, s, "random", 0.5, np.random.default_rng(4), time_limit_s=10,
+                    max_iterations=300)
+    b = plan_grasps(obj, s, "random", 0.5, np.random.default_rng(4), time_limit_s=10,
+                    max_iterations=300)
+    assert np.array_equal(a.indices, b.indices) and a.strategy == "random"
+    assert a.stats["candidates"] == 300 and len(a) >= 295  # only duplicates are dropped
+    fc = force_closure(a.points, a.normals, obj.center_mass, obj.rho, 0.5)
+    assert 0.05 < fc.mean() < 0.95
+    # the same stream through random4sp keeps exactly the FC subset
+    r = plan_grasps(obj, s, "random4sp", 0.5, np.random.default_rng(4), time_limit_s=10,
+                    max_iterations=300, prefilter=False)
+    keep = {tuple(x) for x in a.indices[fc]}
+    assert {tuple(x) for x in r.indices} == keep

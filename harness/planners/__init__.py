@@ -25,11 +25,14 @@ if TYPE_CHECKING:
     from harness.objects import ObjectModel, SurfaceSamples
 
 STRATEGIES = ("uniform", "near_cm", "medial_point", "random4sp")
+# Not a planner: unfiltered random candidates, the control a sweep needs to test force
+# closure itself as a predictor (random4sp.RandomCandidatesPlanner).
+CONTROLS = ("random",)
 CONCURRENT_OPTIONS = frozenset({"max_members", "angle_margin", "span_margin",
                                 "grasps_per_point"})
 RANDOM4SP_OPTIONS = frozenset({"test_batch"})
 
-__all__ = ["STRATEGIES", "Planner", "get_planner", "register_planner", "plan_grasps",
+__all__ = ["STRATEGIES", "CONTROLS", "Planner", "get_planner", "register_planner", "plan_grasps",
            "STOP_TIME", "STOP_GRASPS", "STOP_ITERATIONS"]
 
 
@@ -40,7 +43,8 @@ def plan_grasps(obj: ObjectModel, samples: SurfaceSamples, strategy: str, mu: fl
                 cone_edges: int = 8, seed: int | None = None, **options) -> GraspSet:
     """Plan four-contact grasps on ``obj`` (an ObjectModel) from its ``samples``.
 
-    strategy: one of STRATEGIES. mu: Coulomb coefficient (> 0). rng: the Generator all
+    strategy: one of STRATEGIES, or "random" (CONTROLS: unfiltered candidates).
+    mu: Coulomb coefficient (> 0). rng: the Generator all
     random choices come from. time_limit_s: wall-clock budget (a safety cap when
     max_iterations is given). max_grasps: stop after the first N grasps in generation
     order. max_iterations: concurrent points sampled / random candidates drawn (a
@@ -53,12 +57,13 @@ def plan_grasps(obj: ObjectModel, samples: SurfaceSamples, strategy: str, mu: fl
     Returns a GraspSet (possibly empty) with counters in ``stats``.
     """
     from harness.errors import PlannerError
-    if strategy not in STRATEGIES:
+    if strategy not in STRATEGIES + CONTROLS:
         raise PlannerError(f"unknown planner strategy {strategy!r}; valid: "
-                           f"{', '.join(STRATEGIES)}")
+                           f"{', '.join(STRATEGIES + CONTROLS)}")
     opts = dict(options, cone_edges=cone_edges)
     # Options of the other family are dropped, so one call works for every strategy.
-    drop = CONCURRENT_OPTIONS if strategy == "random4sp" else RANDOM4SP_OPTIONS
+    random_family = strategy in ("random4sp",) + CONTROLS
+    drop = CONCURRENT_OPTIONS if random_family else RANDOM4SP_OPTIONS
     opts = {k: v for k, v in opts.items() if k not in drop}
     if strategy == "random4sp":
         opts["prefilter"] = prefilter

@@ -98,6 +98,8 @@ class Random4SPPlanner(Planner):
         self.cone_edges = int(cone_edges)
         self.test_batch = int(test_batch)
 
+    fc_test = True  # keep only candidates the full force-closure test accepts
+
     def _run(self, obj, samples, mu, rng, deadline, acc: GraspAccumulator, max_iterations):
         from harness.metrics import force_closure
         pts = np.asarray(samples.points, float)
@@ -133,7 +135,9 @@ class Random4SPPlanner(Planner):
                         else np.ones(len(cand), bool))
                 cand = cand[keep]
                 stats["prefilter_passed"] += len(cand)
-                if len(cand):
+                if len(cand) and not self.fc_test:  # the unfiltered control
+                    acc.add(cand)
+                elif len(cand):
                     fc = force_closure(pts[cand], nrm[cand], com, rho, mu, self.cone_edges)
                     stats["fc_tested"] += len(cand)
                     stats["fc_passed"] += int(fc.sum())  # before de-duplication
@@ -146,3 +150,21 @@ class Random4SPPlanner(Planner):
                     break
         stats["stopped_by"] = stopped
         return stats
+
+
+@register_planner("random")
+class RandomCandidatesPlanner(Random4SPPlanner):
+    """Control: Random4SP's uniform candidates kept *unfiltered* (no pre-filter, no FC test).
+
+    Every planner above returns force-closure grasps only, so on their output force
+    closure is a constant and cannot be tested as a predictor of the simulated hold. A
+    sweep that adds this strategy shakes FC and non-FC grasps from the same distribution,
+    which is what the FC-vs-held confusion table and the FC ROC curve need.
+    """
+
+    fc_test = False
+
+    def __init__(self, strategy: str = "random", prefilter: bool = False,
+                 cone_edges: int = 8, test_batch: int = 64) -> None:
+        super().__init__(strategy, prefilter=False, cone_edges=cone_edges,
+                         test_batch=test_batch)
