@@ -38,3 +38,14 @@ def test_objects_command_lists_builtins(capsys):
     out = capsys.readouterr().out
     for name in harness.BUILTINS:
         assert name in out
+
+
+def test_ruff_is_clean():
+    """The style check of pyproject.toml's [tool.ruff] holds for the whole tree."""
+    import shutil
+    from pathlib import Path
+    exe = shutil.which("ruff") or str(Path(sys.executable).with_name("ruff"))
+    root = Path(__file__).resolve().parents[1]
+    res = subprocess.run([exe, "check", "--no-cache", str(root)], capture_output=True,
+                         text=True, cwd=root)
+    assert res.returncode == 0, res.stdout + res.stderr
