@@ -334,3 +334,9 @@ def test_random_control_keeps_fc_and_non_fc_candidates(objects):
                     max_iterations=300, prefilter=False)
     keep = {tuple(x) for x in a.indices[fc]}
     assert {tuple(x) for x in r.indices} == keep
+
+
+def test_plan_cli_offers_every_registered_strategy():
+    from harness.commands.plan import STRATEGY_CHOICES
+    from harness.planners import CONTROLS
+    assert STRATEGY_CHOICES == STRATEGIES + CONTROLS

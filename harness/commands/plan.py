@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-STRATEGY_CHOICES = ("uniform", "near_cm", "medial_point", "random4sp")
+# Kept literal (no planner import at --help time); a test checks it against the registry.
+STRATEGY_CHOICES = ("uniform", "near_cm", "medial_point", "random4sp", "random")
 
 
 def register(sub) -> None:
@@ -14,7 +15,8 @@ def register(sub) -> None:
     p.add_argument("--scale", type=float, default=1.0,
                    help="mesh scale factor (0.001 for a mesh in millimetres)")
     p.add_argument("--strategy", default="near_cm", choices=STRATEGY_CHOICES,
-                   help="concurrent-point strategy, or random4sp (default near_cm)")
+                   help="concurrent-point strategy, random4sp, or random (the unfiltered "
+                        "control) (default near_cm)")
     fr = p.add_mutually_exclusive_group()
     fr.add_argument("--mu", type=float, default=None,
                     help="Coulomb friction coefficient (default 0.176 = 10 deg half-angle)")
