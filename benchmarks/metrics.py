@@ -40,24 +40,9 @@ def batched(batch):
 
 
 def baseline(batch):
-    from scipy.spatial import ConvexHull, QhullError
-
-    from harness.metrics import FC_TOL
-    from harness.wrench import primitive_wrenches
-    out = []
-    for o, gs in batch:
-        for k in range(len(gs)):
-            w = primitive_wrenches(gs.points[k:k + 1], gs.normals[k:k + 1], o.center_mass,
-                                   o.rho, 0.5, 8)[0]
-            try:
-                e = -ConvexHull(w).equations[:, -1].max()
-            except QhullError:
-                try:
-                    e = -ConvexHull(w, qhull_options="QJ").equations[:, -1].max()
-                except QhullError:
-                    e = 0.0
-            out.append(e if e > FC_TOL else 0.0)
-    return np.array(out)
+    from harness.metrics import epsilon_l1_qhull_loop
+    return np.concatenate([epsilon_l1_qhull_loop(gs.points, gs.normals, o.center_mass, o.rho,
+                                                 0.5, 8) for o, gs in batch])
 
 
 def main() -> None:

@@ -118,6 +118,27 @@ def score_grasp_set(obj, grasps, mu: float = 0.5, cone_edges: int = 8) -> GraspS
                         cone_edges)
 
 
+def epsilon_l1_qhull_loop(points, normals, com, rho: float, mu: float = 0.5,
+                          cone_edges: int = 8) -> np.ndarray:
+    """(G,) eps_l1 the plain way: one scipy ConvexHull per grasp, no screen, defaults
+    (joggled on a qhull error). The reference the batched path is tested and
+    benchmarked against (benchmarks/metrics.py)."""
+    from scipy.spatial import ConvexHull, QhullError
+    pts = np.asarray(points, float).reshape(-1, 4, 3)
+    nrm = np.asarray(normals, float).reshape(-1, 4, 3)
+    out = np.zeros(len(pts))
+    for k in range(len(pts)):
+        w = primitive_wrenches(pts[k:k + 1], nrm[k:k + 1], com, rho, mu, cone_edges)[0]
+        for opt in (None, "QJ"):
+            try:
+                e = -ConvexHull(w, qhull_options=opt).equations[:, -1].max()
+                break
+            except QhullError:
+                e = 0.0
+        out[k] = e if e > FC_TOL else 0.0
+    return out
+
+
 def epsilon_l1_exact(points, normals, com, rho: float, mu: float = 0.5,
                      tol: float = 1e-10) -> np.ndarray:
     """(G,) epsilon of the L1 GWS with *circular* friction cones (no linearisation).

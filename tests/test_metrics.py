@@ -6,13 +6,13 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from scipy.spatial import ConvexHull, QhullError
+from scipy.spatial import ConvexHull
 from scipy.spatial.transform import Rotation
 
 from harness.friction import cone_edges, tangent_frames
 from harness.metrics import (
-    FC_TOL,
     epsilon_l1_exact,
+    epsilon_l1_qhull_loop,
     force_closure,
     score_grasps,
 )
@@ -53,22 +53,6 @@ def fc_random_grasps(obj, g, rng, mu=0.5):
     fc = force_closure(p, n, obj.center_mass, obj.rho, mu)
     assert fc.sum() >= g, "not enough FC grasps in the random pool"
     return p[fc][:g], n[fc][:g]
-
-
-def baseline_eps(p, n, com, rho, mu, m=8):
-    """One plain scipy ConvexHull per grasp (the benchmark's baseline), joggled on error."""
-    out = np.zeros(len(p))
-    for k in range(len(p)):
-        w = primitive_wrenches(p[k:k + 1], n[k:k + 1], com, rho, mu, m)[0]
-        try:
-            e = -ConvexHull(w).equations[:, -1].max()
-        except QhullError:
-            try:
-                e = -ConvexHull(w, qhull_options="QJ").equations[:, -1].max()
-            except QhullError:
-                e = 0.0
-        out[k] = e if e > FC_TOL else 0.0
-    return out
 
 
 # ---- friction cones ---------------------------------------------------------------------
@@ -140,7 +124,7 @@ def test_batched_scoring_equals_plain_qhull_loop(name, rng):
     obj = load_object(name)
     p, n = random_grasps(obj, 150, rng)
     s = score_grasps(p, n, obj.center_mass, obj.rho, 0.5, linf=False)
-    ref = baseline_eps(p, n, obj.center_mass, obj.rho, 0.5)
+    ref = epsilon_l1_qhull_loop(p, n, obj.center_mass, obj.rho, 0.5)
     assert_arrays_close(s.eps_l1, ref, atol=1e-9)
     assert (s.force_closure == (ref > 0)).all()
     assert 0 < s.force_closure.sum() < len(p)  # both classes present: the test can fail

@@ -64,22 +64,8 @@ def run(args) -> int:
 
 def random_grasps(samples, n: int, rng, object_name: str = "", seed: int | None = None):
     """n grasps of four distinct uniformly random sample indices (Borst's candidates)."""
-    import numpy as np
-
     from harness.grasps import GraspSet
-    idx = np.argsort(rng.random((n, len(samples))), axis=1)[:, :4] if len(samples) <= 64 \
-        else _distinct4(rng, len(samples), n)
+    from harness.planners.random4sp import draw_candidates
+    idx = draw_candidates(rng, len(samples), n)
     return GraspSet(idx, samples.points[idx], samples.normals[idx], object=object_name,
                     strategy="random", seed=seed)
-
-
-def _distinct4(rng, n_samples: int, n: int):
-    """(n, 4) distinct indices without a per-grasp loop: redraw the rows with repeats."""
-    import numpy as np
-    idx = rng.integers(0, n_samples, size=(n, 4))
-    while True:
-        s = np.sort(idx, axis=1)
-        bad = (np.diff(s, axis=1) == 0).any(axis=1)
-        if not bad.any():
-            return idx
-        idx[bad] = rng.integers(0, n_samples, size=(int(bad.sum()), 4))
