@@ -12,10 +12,11 @@ from __future__ import annotations
 # Kept literal (no planner import at --help time); a test checks it against the registry.
 STRATEGY_CHOICES = ("uniform", "near_cm", "medial_point", "random4sp", "random")
 SAMPLE_METHOD_CHOICES = ("even", "facets", "random")
+SURFACE_CHOICES = ("mesh", "collision")
 # CLI flag -> PlanConfig field (None on the command line = the dataclass default).
 _FIELDS = {"strategy": "strategy", "mu": "mu", "time_limit": "time_limit_s",
            "max_grasps": "max_grasps", "max_iterations": "max_iterations",
-           "samples": "samples", "sample_method": "sample_method",
+           "samples": "samples", "sample_method": "sample_method", "surface": "surface",
            "cone_edges": "cone_edges", "max_members": "max_members",
            "grasps_per_point": "grasps_per_point", "grasp_selection": "grasp_selection",
            "enumerate_limit": "enumerate_limit", "medial_retries": "medial_retries"}
@@ -68,6 +69,11 @@ def register(sub) -> None:
     p.add_argument("--sample-method", default=None, choices=SAMPLE_METHOD_CHOICES,
                    help="even (farthest-point spread), facets (seed 000's facet centres) or "
                         f"random (area-weighted) (default {d['sample_method']})")
+    p.add_argument("--surface", default=None, choices=SURFACE_CHOICES,
+                   help="sample the object's mesh, or the collision surface (the boundary "
+                        "of the union of its CoACD parts, what the simulation touches; "
+                        "default CoACD parameters, cached / shipped) (default "
+                        f"{d['surface']})")
     p.add_argument("--seed", type=int, default=0,
                    help="random seed; with the object, strategy and mu it seeds the task "
                         "as a sweep would (sampler and planner get independent streams; "
@@ -129,11 +135,11 @@ def run(args) -> int:
     samples = pipeline.sample_stage(obj, cfg, ss["sample"])
     gs = pipeline.plan_stage(obj, samples, cfg, ss["plan"])
     frame = pipeline.grasp_frame(gs, seed=args.seed, seed_key=pipeline.seed_key_text(root),
-                                 mu_plan=cfg.mu)
+                                 mu_plan=cfg.mu, surface=cfg.surface)
     info = sys.stderr if args.out == "-" else sys.stdout
     st = gs.stats
     print(f"object {obj.name}  strategy {cfg.strategy}  mu {cfg.mu:.4g}  samples "
-          f"{len(samples)} ({cfg.sample_method})", file=info)
+          f"{len(samples)} ({cfg.sample_method}, {cfg.surface})", file=info)
     for key in ("candidates", "prefilter_passed", "found", "found_total", "time_s",
                 "stopped_by", "centres_tried", "centres_used"):
         if key not in st:

@@ -75,10 +75,11 @@ def stream_seed(ss: np.random.SeedSequence) -> int:
 # ---------------------------------------------------------------------------------------
 # the stages
 # ---------------------------------------------------------------------------------------
-def sample_stage(obj, plan_cfg, ss: np.random.SeedSequence):
-    """Surface samples for planning (the sampler's own stream)."""
-    return obj.surface_samples(plan_cfg.samples, plan_cfg.sample_method,
-                               seed=stream_seed(ss))
+def sample_stage(obj, plan_cfg, ss: np.random.SeedSequence, decomposition=None):
+    """Surface samples for planning (the sampler's own stream), on the mesh or, with
+    ``plan_cfg.surface == "collision"``, on the boundary of ``decomposition``'s parts
+    (PlanConfig.surface_samples; the same stream either way)."""
+    return plan_cfg.surface_samples(obj, stream_seed(ss), decomposition=decomposition)
 
 
 def plan_stage(obj, samples, plan_cfg, ss: np.random.SeedSequence):
@@ -115,23 +116,38 @@ def shake_stage(obj, gs, scene_cfg, shake_cfg, decomposition):
 # ---------------------------------------------------------------------------------------
 # tables
 # ---------------------------------------------------------------------------------------
-def load_grasp_table(path, obj):
+def load_grasp_table(path, obj, decomposition=None):
     """A grasp CSV for the CLI stages: (frame, GraspSet, seed streams or None).
 
     The GraspSet is validated (harness.core.grasps) and its contacts are checked against
     ``obj``'s surface (a row off the surface, in millimetres or with inward normals is
-    refused, naming the row). ``frame`` keeps every input column, so score and shake
-    add to what plan wrote. The streams come from the ``seed`` / ``seed_key`` columns
-    when the file has them (written by harness plan or a sweep), so ``harness score`` and
-    ``harness shake`` draw what the same task of a sweep draws.
+    refused, naming the row): the mesh, or for rows whose ``surface`` column says
+    "collision" (planned with PlanConfig.surface = "collision") the boundary of the union
+    of ``decomposition``'s parts (None = ``decompose(obj)`` at the default CoacdParams;
+    harness.geometry.collision.check_grasps_on_collision_surface). ``frame`` keeps every
+    input column, so score and shake add to what plan wrote. The streams come from the
+    ``seed`` / ``seed_key`` columns when the file has them (written by harness plan or a
+    sweep), so ``harness score`` and ``harness shake`` draw what the same task of a sweep
+    draws.
     """
     import pandas as pd
 
     from harness.core.grasps import read_grasps
     from harness.geometry.objects import check_grasps_on_surface
     gs = read_grasps(path)
-    check_grasps_on_surface(obj, gs, source=str(path))
     frame = pd.read_csv(path, keep_default_na=True)
+    on_parts = (frame["surface"].astype(str) == "collision").to_numpy() \
+        if "surface" in frame.columns and len(frame) == len(gs) else np.zeros(len(gs), bool)
+    if on_parts.any():
+        from harness.geometry.collision import check_grasps_on_collision_surface
+        if decomposition is None:
+            from harness.geometry.decomposition import decompose
+            decomposition = decompose(obj)
+        check_grasps_on_collision_surface(obj, gs.subset(np.flatnonzero(on_parts)),
+                                          decomposition.parts, source=str(path))
+    if not on_parts.all():
+        check_grasps_on_surface(obj, gs.subset(np.flatnonzero(~on_parts))
+                                if on_parts.any() else gs, source=str(path))
     streams = None
     if len(frame) and {"seed", "seed_key"} <= set(frame.columns):
         seeds = frame["seed"].dropna().unique()
@@ -151,8 +167,12 @@ def with_scores(frame, scores):
 
 
 def grasp_frame(gs, scores=None, *, seed: int | None = None, seed_key: str = "",
-                mu_plan: float | None = None):
-    """grasps.csv rows of a GraspSet (header only when empty), with score columns."""
+                mu_plan: float | None = None, surface: str | None = None):
+    """grasps.csv rows of a GraspSet (header only when empty), with score columns.
+
+    ``surface``: the surface the planner sampled ("mesh" | "collision",
+    PlanConfig.surface), written as column ``surface`` when given: load_grasp_table
+    checks a "collision" row against the collision parts instead of the mesh."""
     import pandas as pd
 
     from harness.core.grasps import (
@@ -173,6 +193,8 @@ def grasp_frame(gs, scores=None, *, seed: int | None = None, seed_key: str = "",
     df.insert(at, "seed_key", seed_key)
     if mu_plan is not None:
         df["mu_plan"] = float(mu_plan)
+    if surface is not None:
+        df["surface"] = str(surface)
     # the metric's mu is "mu_metric": "mu" is the sweep axis in a sweep's tables
     return with_scores(df, scores) if scores is not None else df
 
@@ -237,8 +259,15 @@ def run_task(cfg, spec: TaskSpec, *, decomposition=None, lock_dir: str | Path | 
     plan_cfg = cfg.plan_config(spec.strategy, spec.mu)
     obj = load_object(cfg.object_source(spec.object), scale=cfg.objects.scale,
                       density=cfg.objects.density)
+    decompose_s = 0.0
+    if plan_cfg.surface == "collision" and decomposition is None:
+        # planning on the collision surface needs the parts before sampling (the same
+        # parts the shake stage uses; their time is counted with the shake stage's)
+        t = time.perf_counter()
+        decomposition = decompose_locked(obj, cfg.coacd, lock_dir)
+        decompose_s = time.perf_counter() - t
     t = time.perf_counter()
-    samples = sample_stage(obj, plan_cfg, ss["sample"])
+    samples = sample_stage(obj, plan_cfg, ss["sample"], decomposition)
     gs = plan_stage(obj, samples, plan_cfg, ss["plan"])
     plan_s = time.perf_counter() - t
     found = len(gs)
@@ -254,13 +283,13 @@ def run_task(cfg, spec: TaskSpec, *, decomposition=None, lock_dir: str | Path | 
         decomp_warnings = tuple(getattr(decomposition, "warnings", ()) or ())
     trials = shake_stage(obj, gs, cfg.scene_config(spec.mu),
                          cfg.shake_config(stream_seed(ss["shake"])), decomposition)
-    shake_s = time.perf_counter() - t
+    shake_s = time.perf_counter() - t + decompose_s
 
     task_cols = {"task_id": spec.task_id, "object": spec.name, "strategy": spec.strategy,
                  "mu": spec.mu, "repetition": spec.repetition}
     scene_cfg = cfg.scene_config(spec.mu)
     grasps = grasp_frame(gs, scores, seed=cfg.sweep.seed, seed_key=seed_key_text(root),
-                         mu_plan=plan_cfg.mu)
+                         mu_plan=plan_cfg.mu, surface=plan_cfg.surface)
     grasps["mu_sim"] = scene_cfg.mu
     grasps = grasps.drop(columns=["object", "strategy"])
     for i, (k, v) in enumerate(task_cols.items()):

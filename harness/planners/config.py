@@ -23,6 +23,9 @@ STRATEGIES = CONCURRENT_STRATEGIES + ("random4sp",)
 # closure itself as a predictor (random4sp.RandomCandidatesPlanner).
 CONTROLS = ("random",)
 GRASP_SELECTIONS = ("spread", "first")
+# Where surface samples are drawn: the object's mesh, or the boundary of the union of its
+# convex collision parts (CoACD; harness.geometry.collision), what the simulation touches.
+SURFACES = ("mesh", "collision")
 
 # One concurrent point whose members have more 4-subsets than this is not enumerated but
 # sampled: this many 4-subsets drawn uniformly (an unbiased sample of its positively
@@ -54,6 +57,12 @@ class PlanConfig:
     samples:        surface samples the caller draws (ObjectModel.surface_samples).
     sample_method:  "even" (farthest-point, the default), "facets" (seed 000's facet
                     centres of a decimated mesh) or "random" (area-weighted).
+    surface:        "mesh" (sample the object's mesh) or "collision" (sample the boundary
+                    of the union of its CoACD parts, the geometry the simulation touches:
+                    on scans CoACD inflates 1-3 mm and bridges concavities, and mesh
+                    contacts become geometry mismatches; docs/planners.md). "collision"
+                    takes "even" or "random" samples (a union of hulls has no facets to
+                    decimate). Mass properties (centre of mass, rho) stay the mesh's.
     time_limit_s:   wall-clock budget, s; with max_iterations it is only a safety cap
                     (stats "stopped_by" = "time_limit" records that it fired).
     max_iterations: deterministic budget: concurrent points / random candidates; None =
@@ -83,6 +92,7 @@ class PlanConfig:
     cone_edges: int = 8
     samples: int = 800
     sample_method: str = "even"
+    surface: str = "mesh"
     time_limit_s: float = 0.5
     max_iterations: int | None = None
     max_grasps: int | None = None
@@ -107,6 +117,14 @@ class PlanConfig:
             raise PlanConfigError(f"sample_method = {self.sample_method!r} is unknown; "
                                   f"{_suggest(str(self.sample_method), SAMPLE_METHODS)}"
                                   f"valid: {', '.join(SAMPLE_METHODS)}")
+        if self.surface not in SURFACES:
+            raise PlanConfigError(f"surface = {self.surface!r} is unknown; "
+                                  f"{_suggest(str(self.surface), SURFACES)}valid: "
+                                  f"{', '.join(SURFACES)}")
+        if self.surface == "collision" and self.sample_method == "facets":
+            raise PlanConfigError("sample_method = 'facets' is not available with surface = "
+                                  "'collision' (the parts' union has no facets to decimate); "
+                                  "valid there: even, random")
         if self.grasp_selection not in GRASP_SELECTIONS:
             raise PlanConfigError(f"grasp_selection = {self.grasp_selection!r} is unknown; "
                                   f"valid: {', '.join(GRASP_SELECTIONS)}")
@@ -154,9 +172,23 @@ class PlanConfig:
                                   f"{hint}valid: {', '.join(sorted(names))}")
         return dataclasses.replace(self, **changes)
 
-    def surface_samples(self, obj, seed: int):
-        """``obj``'s oriented surface samples for this config (samples, sample_method)."""
-        return obj.surface_samples(self.samples, self.sample_method, seed=seed)
+    def surface_samples(self, obj, seed: int, decomposition=None):
+        """``obj``'s oriented surface samples for this config (samples, sample_method,
+        surface): a SurfaceSamples, object frame, metres, outward unit normals.
+
+        surface = "collision" samples the boundary of the union of ``decomposition``'s
+        convex parts (a ConvexDecomposition; None = ``decompose(obj)`` at the default
+        CoacdParams, cached / shipped).
+        """
+        if self.surface == "mesh":
+            return obj.surface_samples(self.samples, self.sample_method, seed=seed)
+        from harness.geometry.collision import collision_surface_samples
+        from harness.geometry.objects import SurfaceSamples
+        if decomposition is None:
+            from harness.geometry.decomposition import decompose
+            decomposition = decompose(obj)
+        return SurfaceSamples(*collision_surface_samples(
+            decomposition.parts, self.samples, self.sample_method, seed=seed))
 
 
 def default_of(name: str):
