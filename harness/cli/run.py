@@ -1,4 +1,5 @@
-"""`harness run CONFIG`: run an experiment sweep (resumable, local processes or Dask)."""
+"""`harness run CONFIG`: run an experiment sweep (resumable, local processes or Dask), and
+the common-grasp search of its [common] section (harness.experiment.common)."""
 
 from __future__ import annotations
 
@@ -33,20 +34,41 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
+    from pathlib import Path
+
     from harness.experiment.config import load_config
     from harness.experiment.sweep import run_sweep, seal_folder
     cfg = load_config(args.config)
-    res = run_sweep(cfg, out_dir=args.output, workers=args.workers, executor=args.executor,
-                    scheduler=args.scheduler, resume=args.resume, overwrite=args.overwrite,
-                    yes=args.yes, progress=not args.quiet,
-                    command=["harness", *sys.argv[1:]])
+    command = ["harness", *sys.argv[1:]]
+    res = None
+    out_dir = Path(args.output).expanduser() if args.output else cfg.results_dir
+    if cfg.runs_sweep:
+        res = run_sweep(cfg, out_dir=args.output, workers=args.workers,
+                        executor=args.executor, scheduler=args.scheduler, resume=args.resume,
+                        overwrite=args.overwrite, yes=args.yes, progress=not args.quiet,
+                        command=command)
+        out_dir = res.out_dir
+    common = None
+    if cfg.common is not None:
+        # [common]: the common-grasp search (seed 001) into <results>/common/, after the
+        # sweep (which already applied the folder rules) or on its own.
+        from harness.experiment.common import run_common_section
+        say = (lambda s: None) if args.quiet else \
+            (lambda s: print(f"harness run: {s}", file=sys.stderr, flush=True))
+        common = run_common_section(cfg, out_dir, resume=args.resume,
+                                    overwrite=args.overwrite, own_folder=res is None,
+                                    progress=say, command=command)
     if not args.no_report:
         from harness.experiment.report import write_report
-        write_report(res.out_dir)
-        seal_folder(res.out_dir, cfg.identity())  # the report's files are the sweep's too
-    if res.failed:
+        write_report(out_dir)
+        seal_folder(out_dir, cfg.identity())  # the report's files are the sweep's too
+    if res is not None and res.failed:
         print(f"harness run: {res.failed} task(s) failed; reasons in "
               f"{res.out_dir / 'task_errors.csv'}", file=sys.stderr)
-    print(f"{res.out_dir}: {res.summary_line()} in {res.wall_s:.1f}s"
-          + ("" if args.no_report else f"; see {res.out_dir / 'report.md'}"))
-    return 1 if res.failed else 0
+    report = "" if args.no_report else f"; see {out_dir / 'report.md'}"
+    if res is not None:
+        print(f"{res.out_dir}: {res.summary_line()} in {res.wall_s:.1f}s"
+              + ("" if common is not None else report))
+    if common is not None:
+        print(f"{out_dir}: {common.line}{report}")
+    return 1 if res is not None and res.failed else 0

@@ -61,6 +61,9 @@ class CommonTaskConfig:
     best_sample: the best per-object grasp is the best of the grasps already scored and
         this many more drawn uniformly from the set.
     seed: the root of every random stream (SeedSequence, spawn key = object name).
+    plan_times_s: per-object planner budgets, s ((name, seconds) pairs) overriding the
+        PlanConfig's time_limit_s (an object whose planner finds fewer grasps per second
+        can be given a longer budget).
     """
 
     grasps_per_object: int = 100_000
@@ -68,6 +71,7 @@ class CommonTaskConfig:
     validate_configs: int = 3
     best_sample: int = 2000
     seed: int = 0
+    plan_times_s: tuple[tuple[str, float], ...] = ()
 
     def __post_init__(self) -> None:
         for name, lo in (("grasps_per_object", 4), ("validate_configs", 1),
@@ -77,6 +81,10 @@ class CommonTaskConfig:
                 raise ConfigError(f"{name} = {v!r} is out of range; allowed integers >= {lo}")
         if not isinstance(self.validate, bool):
             raise ConfigError(f"validate = {self.validate!r} must be true or false")
+        for name, t in self.plan_times_s:
+            if isinstance(t, bool) or not isinstance(t, int | float) or not 0 < t < math.inf:
+                raise ConfigError(f"plan_times_s.{name} = {t!r} is out of range; allowed a "
+                                  "number of seconds > 0")
 
 
 @dataclass(frozen=True, eq=False)
@@ -196,12 +204,15 @@ def feasible_sets(objects: Sequence, plan, task: CommonTaskConfig,
     from harness.planners import plan_grasps
     say = progress or (lambda s: None)
     plan = plan.replace(max_grasps=task.grasps_per_object, grasp_selection="spread")
+    budgets = dict(task.plan_times_s)
     sets, grasps, times = [], [], {}
     for obj in objects:
         s_samp, s_plan, _ = _streams(task.seed, obj.name)
         t0 = time.perf_counter()
         samples = plan.surface_samples(obj, seed=int(s_samp.generate_state(1)[0]))
-        gs = plan_grasps(obj, samples, plan, np.random.default_rng(s_plan))
+        p_obj = plan.replace(time_limit_s=float(budgets[obj.name])) if obj.name in budgets \
+            else plan
+        gs = plan_grasps(obj, samples, p_obj, np.random.default_rng(s_plan))
         times[obj.name] = time.perf_counter() - t0
         say(f"plan {obj.name}: {len(gs)} grasps in {times[obj.name]:.1f} s "
             f"({gs.stats.get('stopped_by', '')})")
@@ -528,3 +539,188 @@ def draw_configuration(outcome: CommonOutcome, cid: int, path: Path) -> None:
     fig.tight_layout()
     write_with(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
     plt.close(fig)
+
+
+# ---------------------------------------------------------------------------------------
+# the [common] section of an experiment (harness run CONFIG)
+# ---------------------------------------------------------------------------------------
+COMMON_DIR = "common"          # <results>/common/
+COMMON_MARKER = "common.json"  # written last: the run finished; digests of its files
+COMMON_FILES = ("common.csv", "configs.csv", "best.csv", "common.md")
+
+
+@dataclass(frozen=True)
+class CommonRun:
+    """What :func:`run_common_section` did: ``status`` "ok" | "no_common", and whether the
+    finished output was verified and kept (``skipped``, --resume) instead of recomputed."""
+
+    out_dir: Path
+    status: str
+    skipped: bool
+    line: str              # one line for the user
+    wall_s: float
+    rerun_reason: str = ""
+
+
+def common_stage_configs(cfg) -> tuple:
+    """(PlanConfig, CommonConfig, CommonTaskConfig, SceneConfig, ShakeConfig) of an
+    ExperimentConfig's [common] section: one mu ([friction]), cone_edges ([friction]),
+    the seed ([sweep]); the validation's scene and shake from [simulation] /
+    [disturbances], as the sweep's tasks get them."""
+    from harness.planners.config import PlanConfig
+    c = cfg.common
+    if c is None:
+        raise ConfigError("[common]: the config has no [common] section")
+    mu = float(cfg.friction.mu[0])
+    plan = PlanConfig(strategy=c.strategy, mu=mu, cone_edges=cfg.friction.cone_edges,
+                      samples=c.samples, time_limit_s=c.plan_time_s,
+                      max_members=c.max_members or None)
+    search = CommonConfig(distance_tol=c.tolerance, angle_tol_deg=c.angle_tol_deg, mu=mu,
+                          q_min=c.q_min)
+    task = CommonTaskConfig(grasps_per_object=c.grasps, validate=c.shake,
+                            validate_configs=c.configs, best_sample=c.best_sample,
+                            seed=int(cfg.sweep.seed), plan_times_s=c.plan_times_s)
+    return plan, search, task, cfg.scene_config(mu), cfg.shake_config(int(cfg.sweep.seed))
+
+
+def _planned_names(cfg) -> list[str]:
+    """Every file a [common] run may write, relative to the results folder (recorded as
+    the sweep's before the run starts, so a run stopped midway leaves no foreign files)."""
+    names = list(COMMON_FILES) + [COMMON_MARKER]
+    names += [f"config_{k + 1}.png" for k in range(cfg.common.configs)]
+    return [f"{COMMON_DIR}/{n}" for n in names]
+
+
+def finished_common_problem(out_dir: str | Path, identity: str) -> str:
+    """"" when ``<out_dir>/common`` holds a finished run of the config ``identity`` whose
+    files match their recorded digests (SHA-256), else why it must be computed again."""
+    import json
+
+    from harness.experiment.results import verify_files
+    cdir = Path(out_dir) / COMMON_DIR
+    p = cdir / COMMON_MARKER
+    if not p.is_file():
+        return "no finished common output"
+    try:
+        m = json.loads(p.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return f"{COMMON_MARKER} is unreadable"
+    if not isinstance(m, dict) or m.get("config") != identity:
+        return "its marker names another config"
+    if m.get("status") not in ("ok", "no_common"):
+        return f"its marker says {m.get('status')!r}"
+    digests = m.get("files")
+    if not isinstance(digests, dict) or not digests:
+        return "its marker has no file digests"
+    return verify_files({k: cdir / k for k in digests}, digests)
+
+
+def run_common_section(cfg, out_dir: str | Path | None = None, *, resume: bool = False,
+                       overwrite: bool = False, own_folder: bool = True,
+                       progress: Callable[[str], None] | None = None,
+                       command: list[str] | None = None) -> CommonRun:
+    """Run an experiment's [common] search into ``<out_dir>/common/`` (default
+    ``cfg.results_dir``): common.csv, configs.csv, best.csv, common.md, config_K.png and
+    the ``common.json`` marker (written last, with each file's SHA-256).
+
+    own_folder: no grasp sweep ran before in this call, so the results folder's rules
+    (harness.experiment.results.plan_folder: foreign files, another config, --resume,
+    --overwrite) are applied here, and config.toml / provenance.json are written. With
+    ``resume`` a finished output of the same config whose files match the marker is kept;
+    anything else is recomputed. No configuration grasping two or more objects is an
+    answer (status "no_common", the reason in common.md), not an error.
+    """
+    import datetime
+    import sys
+
+    from harness.core.io import write_atomic, write_json_atomic
+    from harness.experiment.config import to_toml
+    from harness.experiment.results import (
+        file_digest,
+        folder_files,
+        plan_folder,
+        read_record,
+        remove_planned,
+        write_record,
+    )
+    from harness.geometry.objects import load_object
+
+    say = progress or (lambda s: None)
+    out_dir = Path(out_dir).expanduser() if out_dir is not None else cfg.results_dir
+    ident = cfg.identity()
+    t0 = time.perf_counter()
+    folder = plan_folder(out_dir, ident, resume=resume, overwrite=overwrite) if own_folder \
+        else None
+    why = finished_common_problem(out_dir, ident) if resume else ""
+    if resume and not why:
+        return CommonRun(out_dir, _marker_status(out_dir), True,
+                         f"common: verified the finished output in {out_dir / COMMON_DIR}",
+                         time.perf_counter() - t0)
+    plan, search, task, scene, shake = common_stage_configs(cfg)
+    objects = [load_object(cfg.object_source(n), scale=cfg.objects.scale,
+                           density=cfg.objects.density) for n in cfg.common_objects]
+    if folder is not None:
+        if folder.mode == "overwrite" and folder.remove:
+            print(f"harness run: {folder.describe_removal()}", file=sys.stderr, flush=True)
+        remove_planned(folder)
+    cdir = out_dir / COMMON_DIR
+    cdir.mkdir(parents=True, exist_ok=True)
+    previous = (read_record(out_dir) or {}).get("files", [])
+    write_record(out_dir, ident, "running",
+                 files=sorted({f for f in previous if (out_dir / f).exists()}
+                              | set(_planned_names(cfg))))
+    # The marker goes first, then the old outputs: a run stopped midway is never trusted.
+    for old in [cdir / COMMON_MARKER, *cdir.glob("config_*.png"),
+                *(cdir / n for n in COMMON_FILES)]:
+        old.unlink(missing_ok=True)
+    if resume and why:
+        say(f"common: computing again ({why})")
+    start = datetime.datetime.now(datetime.UTC)
+    if own_folder:
+        write_atomic(out_dir / "config.toml",
+                     to_toml(cfg, header=f"resolved config of {cfg.sweep.name!r} "
+                                         f"(identity {ident})"))
+    try:
+        outcome = run_common(objects, plan, search, task, scene=scene, shake=shake,
+                             progress=lambda s: say("common: " + s))
+    except NoCommonGraspError as exc:
+        write_atomic(cdir / "common.md", f"# Common grasp (seed 001, OCOG)\n\n"
+                                         f"Objects: {', '.join(o.name for o in objects)}."
+                                         f"\n\n**No common grasp**: {exc}.\n")
+        written, status, line = [cdir / "common.md"], "no_common", f"common: {exc}"
+        stats: dict = {}
+        timings: dict = {"total_s": time.perf_counter() - t0}
+    else:
+        written = write_common(outcome, cdir, search, pictures=cfg.common.pictures)
+        r = outcome.result
+        status = "ok"
+        stats, timings = dict(r.stats), dict(outcome.timings)
+        if r.common:
+            line = (f"common: {len(r.common)} configuration(s) common to "
+                    f"{', '.join(r.names)}; best min eps {r.common[0].min_eps:.3f}")
+        else:
+            line = (f"common: no configuration grasps all of {', '.join(r.names)}; greedy "
+                    f"cover of {len(r.cover)}")
+    marker = {"config": ident, "status": status, "objects": [o.name for o in objects],
+              "files": {p.name: file_digest(p) for p in written},
+              "stats": {k: (float(v) if isinstance(v, float) else v)
+                        for k, v in stats.items()},
+              "timings": timings, "start": start.isoformat()}
+    write_json_atomic(marker, cdir / COMMON_MARKER)
+    wall = time.perf_counter() - t0
+    if own_folder:
+        from harness.experiment.sweep import write_provenance
+        write_provenance(cfg, out_dir, start=start, command=command, kind="common",
+                         tasks=0, ran=0, skipped=0, failed=0, wall_s=wall)
+    write_record(out_dir, ident, "done", [f for f in folder_files(out_dir)
+                                          if not f.startswith("tasks/")])
+    return CommonRun(out_dir, status, False, f"{line}; {wall:.1f} s; files in {cdir}", wall,
+                     rerun_reason=why)
+
+
+def _marker_status(out_dir: Path) -> str:
+    import json
+    try:
+        return str(json.loads((out_dir / COMMON_DIR / COMMON_MARKER).read_text())["status"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return "unknown"

@@ -16,6 +16,8 @@ their validation errors with the key path. Nothing here repeats a default::
                      (all but the disturbance fields)
     [disturbances]   the ShakeConfig fields in harness.sim.shake.DISTURBANCE_FIELDS
     [decomposition]  harness.geometry.decomposition.CoacdParams
+    [common]         CommonSection (optional): the common-grasp search (seed 001) of
+                     harness.experiment.common, run into <results>/common/
 
 Fields a task sets itself (``OWNED``: mu, the seeds, cone_edges, density, strategy) cannot
 be given in a section. Everything is checked before any work starts: unknown keys (with
@@ -49,6 +51,9 @@ from harness.core.errors import ConfigError, HarnessError
 EXECUTORS = ("local", "dask")
 SECTIONS = ("sweep", "objects", "planner", "friction", "metrics", "simulation",
             "disturbances", "decomposition")
+# Sections written only when given (an old config keeps its identity: to_toml unchanged).
+OPTIONAL_SECTIONS = ("common",)
+COMMON_STRATEGIES = ("uniform", "near_cm", "medial_point")  # concurrent planner only
 
 
 # ---------------------------------------------------------------------------------------
@@ -157,6 +162,69 @@ class FrictionSection:
         return (self.mu_plan or mu, self.mu_metric or mu, self.mu_sim or mu)
 
 
+@dataclass(frozen=True)
+class CommonSection:
+    """[common]: the common-grasp search of seed 001 (what `harness common` takes).
+
+    objects: two or more built-ins, models or mesh paths; () = the [objects] names.
+    strategy: the concurrent planner's strategy for every object's candidate set.
+    q_min: Q0, the least eps_l1 of a feasible grasp. tolerance: relative tolerance on the
+    six contact distances. angle_tol_deg: tolerance on the normal-edge angles, deg
+    (0 = the friction cone's half-angle atan(mu), seed 001). samples: surface samples per
+    object. grasps: planned grasps kept per object. plan_time_s: the planner's budget per
+    object, s; plan_times_s overrides it per object ({ellipsoid = 10.0}). max_members:
+    cone members per concurrent point (0 = no cap). configs: configurations posed, shaken
+    and drawn. best_sample: each object's best grasp (the "best per-object" comparison)
+    is the best of the matched grasps and this many more drawn uniformly. shake / pictures: run the simulation / draw the PNGs. grasp_sweep: also
+    run the grasp sweep (default: true when the config has a [planner] section).
+    mu is [friction]'s (one value), cone_edges [friction]'s, the seed [sweep]'s; the
+    validation uses the [simulation] and [disturbances] settings.
+    """
+
+    objects: tuple[str, ...] = ()
+    strategy: str = "uniform"
+    q_min: float = 0.1
+    tolerance: float = 0.05
+    angle_tol_deg: float = 0.0
+    samples: int = 800
+    grasps: int = 100_000
+    plan_time_s: float = 3.0
+    plan_times_s: tuple[tuple[str, float], ...] = ()
+    max_members: int = 32
+    configs: int = 3
+    best_sample: int = 2000
+    shake: bool = True
+    pictures: bool = True
+    grasp_sweep: bool = True
+
+    def __post_init__(self) -> None:
+        if len(set(self.objects)) != len(self.objects):
+            raise ConfigError(f"objects: duplicate entries in {list(self.objects)}")
+        _need(len(self.objects) != 1, "objects", "two or more objects, or [] for the "
+              "[objects] names", list(self.objects))
+        validate.choice(self, "strategy", COMMON_STRATEGIES)
+        validate.real(self, "q_min", 0, 1)
+        validate.real(self, "tolerance", 0, 0.5, lo_open=True)
+        validate.real(self, "angle_tol_deg", 0, 90)  # 0 = atan(mu)
+        validate.integer(self, "samples", 4)
+        validate.integer(self, "grasps", 4)
+        validate.real(self, "plan_time_s", 0, 86_400, lo_open=True)
+        for name, t in self.plan_times_s:
+            _need(isinstance(t, int | float) and 0 < t <= 86_400, f"plan_times_s.{name}",
+                  "a number of seconds in (0, 86400]", t)
+        if self.max_members != 0:
+            validate.integer(self, "max_members", 4)  # 0 = no cap
+        validate.integer(self, "configs", 1, 1000)
+        validate.integer(self, "best_sample", 1)
+        for name in ("shake", "pictures", "grasp_sweep"):
+            validate.boolean(self, name)
+
+    def plan_time_for(self, name: str) -> float:
+        """The planner's budget for object ``name`` (its plan_times_s entry, else
+        plan_time_s), s."""
+        return float(dict(self.plan_times_s).get(name, self.plan_time_s))
+
+
 # ---------------------------------------------------------------------------------------
 # which dataclass fields each TOML section holds
 # ---------------------------------------------------------------------------------------
@@ -186,7 +254,8 @@ def _disturbance_fields() -> frozenset[str]:
 
 def section_fields(section: str) -> list[tuple[type, list[str]]]:
     """[(dataclass, [field names this section sets on it]), ...] for a TOML section."""
-    own = {"sweep": SweepSection, "objects": ObjectsSection, "friction": FrictionSection}
+    own = {"sweep": SweepSection, "objects": ObjectsSection, "friction": FrictionSection,
+           "common": CommonSection}
     if section in own:
         cls = own[section]
         return [(cls, [f.name for f in dataclasses.fields(cls)])]
@@ -230,6 +299,7 @@ class ExperimentConfig:
     shake: Any = None                # harness.sim.shake.ShakeConfig
     coacd: Any = None                # harness.geometry.decomposition.CoacdParams
     base_dir: str = "."              # where relative mesh paths live
+    common: CommonSection | None = None  # [common]: the common-grasp search, if given
 
     def __post_init__(self) -> None:
         st = _stage_classes()
@@ -266,6 +336,18 @@ class ExperimentConfig:
 
     def shake_config(self, seed: int):
         return dataclasses.replace(self.shake, seed=int(seed))
+
+    @property
+    def runs_sweep(self) -> bool:
+        """Whether `harness run` runs the grasp sweep (not with a [common]-only config)."""
+        return self.common is None or self.common.grasp_sweep
+
+    @property
+    def common_objects(self) -> tuple[str, ...]:
+        """The common search's objects as configured ([common] objects, else [objects])."""
+        if self.common is None:
+            return ()
+        return self.common.objects or tuple(self.objects.names)
 
     def identity(self) -> str:
         """Content hash of everything that changes results (not executor/workers/output)."""
@@ -310,7 +392,7 @@ def load_config(path: str | Path, overrides: dict[str, dict[str, Any]] | None = 
 
 def config_from_dict(raw: dict[str, Any], base_dir: str | Path = ".") -> ExperimentConfig:
     """Validate a parsed TOML document (``{section: {key: value}}``)."""
-    _check_keys(raw, SECTIONS, "")
+    _check_keys(raw, SECTIONS + OPTIONAL_SECTIONS, "")
     for sec, vals in raw.items():
         if not isinstance(vals, dict):
             raise ConfigError(f"{sec}: expected a [{sec}] table, got {_tname(vals)}")
@@ -336,10 +418,50 @@ def config_from_dict(raw: dict[str, Any], base_dir: str | Path = ".") -> Experim
         planner=built["planner"][PlannerSweep], plan=built["planner"][st["PlanConfig"]],
         friction=built["friction"][FrictionSection], score=built["metrics"][st["ScoreConfig"]],
         scene=sim[st["SceneConfig"]], shake=shake,
-        coacd=built["decomposition"][st["CoacdParams"]], base_dir=str(base_dir))
+        coacd=built["decomposition"][st["CoacdParams"]], base_dir=str(base_dir),
+        common=_build_common(raw))
     _validate_objects(cfg.objects, Path(base_dir))
-    _validate_tasks(cfg)
+    if cfg.runs_sweep:
+        _validate_tasks(cfg)
+    if cfg.common is not None:
+        _validate_common(cfg, Path(base_dir))
     return cfg
+
+
+def _build_common(raw: dict[str, Any]) -> CommonSection | None:
+    """[common], if given; grasp_sweep defaults to whether a [planner] section is given."""
+    if "common" not in raw:
+        return None
+    vals = dict(raw["common"])
+    vals.setdefault("grasp_sweep", "planner" in raw)
+    return _build_section("common", vals)[CommonSection]
+
+
+def _validate_common(cfg: ExperimentConfig, base_dir: Path) -> None:
+    """The common search's objects exist (two or more), one mu, budgets name its objects."""
+    c = cfg.common
+    names = cfg.common_objects
+    where = "common.objects" if c.objects else "objects.names"
+    if len(names) < 2:
+        raise ConfigError(f"{where} = {list(names)}: the common grasp needs two or more "
+                          "objects (give common.objects or more [objects] names)")
+    if c.objects:
+        try:
+            _validate_objects(dataclasses.replace(cfg.objects, names=c.objects), base_dir)
+        except ConfigError as exc:
+            raise ConfigError(str(exc).replace("objects.names", "common.objects", 1)) from None
+    stems = [Path(n).stem for n in names]
+    for name, _ in c.plan_times_s:
+        if name not in stems:
+            raise ConfigError(f"common.plan_times_s.{name}: not an object of the common "
+                              f"search; its objects: {', '.join(stems)}")
+    if len(cfg.friction.mu) != 1:
+        raise ConfigError(f"friction.mu = {list(cfg.friction.mu)}: the common search uses one "
+                          "mu; give one value (or run the common search in its own config)")
+    mu = cfg.friction.mu[0]
+    if cfg.friction.mu_plan not in (0.0, mu) or cfg.friction.mu_metric not in (0.0, mu):
+        raise ConfigError("friction.mu_plan / mu_metric: the common search plans and scores "
+                          f"with one mu (friction.mu = {mu}); leave them 0")
 
 
 def _kwargs(obj: Any) -> dict[str, Any]:
@@ -541,7 +663,8 @@ def _section_values(cfg: ExperimentConfig, section: str) -> list[tuple[str, Any]
     holders = {"SweepSection": cfg.sweep, "ObjectsSection": cfg.objects,
                "PlannerSweep": cfg.planner, "FrictionSection": cfg.friction,
                "PlanConfig": cfg.plan, "ScoreConfig": cfg.score, "SceneConfig": cfg.scene,
-               "ShakeConfig": cfg.shake, "CoacdParams": cfg.coacd}
+               "ShakeConfig": cfg.shake, "CoacdParams": cfg.coacd,
+               "CommonSection": cfg.common}
     items = []
     for cls, names in section_fields(section):
         obj = holders[cls.__name__]
@@ -556,12 +679,13 @@ def _section_values(cfg: ExperimentConfig, section: str) -> list[tuple[str, Any]
 def to_toml(cfg: ExperimentConfig, header: str = "") -> str:
     """The resolved config as TOML text (``None`` values are written as comments)."""
     lines = [f"# {h}" for h in header.splitlines()] if header else []
-    for section in SECTIONS:
+    for section in SECTIONS + tuple(s for s in OPTIONAL_SECTIONS
+                                    if getattr(cfg, s) is not None):
         lines.append(f"\n[{section}]")
         for k, v in _section_values(cfg, section):
             if v is None:
                 lines.append(f"# {k} = (none)")
-            elif isinstance(v, tuple) and not v and k == "iterations":
+            elif isinstance(v, tuple) and not v and k in ("iterations", "plan_times_s"):
                 lines.append(f"{k} = {{}}")
             else:
                 lines.append(f"{k} = {_toml_value(v)}")

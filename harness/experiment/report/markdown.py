@@ -26,6 +26,7 @@ from harness.experiment.report.plots import (
     plot_roc,
 )
 
+COMMON_MD = Path("common") / "common.md"  # harness.experiment.common (the [common] section)
 POPULATION_TEXT = {"end_to_end": "end to end (never-settled grasps count as not held)",
                    "settled": "conditional on settling (never-disturbed grasps left out)"}
 
@@ -81,8 +82,13 @@ def _object_file_name(name: str) -> str:
 
 
 def write_report(out_dir: str | Path) -> dict:
-    """Compute the numbers, draw the plots and write report.md + report.json in out_dir."""
+    """Compute the numbers, draw the plots and write report.md + report.json in out_dir.
+
+    A folder with a common-grasp output (``common/common.md``, the [common] section) gets
+    it in the report; one with only that output (no grasp sweep) a report of it alone."""
     out_dir = Path(out_dir)
+    if not (out_dir / "grasps.csv").is_file() and (out_dir / COMMON_MD).is_file():
+        return _write_common_only_report(out_dir)
     tables = load_tables(out_dir)
     cfg = report_config(out_dir)
     nums = compute_numbers(tables)
@@ -107,6 +113,7 @@ def write_report(out_dir: str | Path) -> dict:
     nums["pictures"] = pictures
     nums["picture_rank_metric"] = headline_metric(g) if len(g) else None
     nums["plots"] = sorted(plots) + sorted(pictures.values())
+    nums["common"] = COMMON_MD.as_posix() if (out_dir / COMMON_MD).is_file() else None
     nums = _clean(nums)
     write_json_atomic(nums, out_dir / "report.json")
     write_atomic(out_dir / "report.md", _markdown(out_dir, nums, tables, g, plots))
@@ -202,6 +209,7 @@ def _markdown(out_dir: Path, nums: dict, tables: dict, g, plots: dict) -> str:
     if "breaking_vs_eps.png" not in plots:
         L += ["(No breaking-magnitude plot: no trial has a break_magnitude; use "
               "disturbances.mode = \"bisect\" or profile = \"ramp\".)", ""]
+    L += _common_section(out_dir)
     L += ["Every number above is in report.json. Files: grasps.csv, trials.csv, summary.csv "
           "(deterministic), timings.csv (wall-clock), task_errors.csv, config.toml "
           "(resolved), provenance.json.", ""]
@@ -354,3 +362,38 @@ def _strategy_section(nums: dict) -> list[str]:
             f"{_f(r['hold_rate_settled'])} {_ci(r['hold_rate_settled_ci'])} | "
             f"{_f(r['held_all_ratio'])} | {_f(r['held_all_ratio_settled'])} |")
     return out + ["", "Per object × strategy × mu: summary.csv.", ""]
+
+
+def _common_section(out_dir: Path) -> list[str]:
+    """The common-grasp output (seed 001) included: common.md with its headings one level
+    down, a link to it, and its configuration pictures."""
+    path = out_dir / COMMON_MD
+    if not path.is_file():
+        return []
+    body = path.read_text(encoding="utf-8").splitlines()
+    if body and body[0].startswith("# "):
+        body = body[1:]  # its title: the section heading below says it
+    d = COMMON_MD.parent.as_posix()
+    L = ["## Common grasp over the objects (seed 001)", "",
+         f"From [{COMMON_MD.as_posix()}]({COMMON_MD.as_posix()}) (tables: {d}/common.csv, "
+         f"{d}/configs.csv, {d}/best.csv; docs/common.md explains the columns)."]
+    L += ["#" + ln if ln.startswith("#") else ln for ln in body] + [""]
+    for png in sorted((out_dir / d).glob("config_*.png"),
+                      key=lambda q: int("".join(filter(str.isdigit, q.stem)) or 0)):
+        rel = f"{d}/{png.name}"
+        L += [f"![{png.stem.replace('_', ' ')}]({rel})", ""]
+    return L + [""]
+
+
+def _write_common_only_report(out_dir: Path) -> dict:
+    """report.md / report.json of a folder holding only a common-grasp output."""
+    L = [f"# Report: {out_dir.name}", "",
+         "This folder holds the common-grasp search only (a config with [common] and no "
+         "grasp sweep: no [planner] section, or common.grasp_sweep = false).", ""]
+    L += _common_section(out_dir)
+    pngs = sorted(f"{COMMON_MD.parent.as_posix()}/{q.name}"
+                  for q in (out_dir / COMMON_MD.parent).glob("config_*.png"))
+    nums = {"grasps": 0, "trials": 0, "plots": pngs, "common": COMMON_MD.as_posix()}
+    write_json_atomic(nums, out_dir / "report.json")
+    write_atomic(out_dir / "report.md", "\n".join(L))
+    return nums
