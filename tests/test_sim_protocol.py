@@ -257,7 +257,8 @@ def test_step_rise_rate_is_validated_and_lengthens_the_trial(box):
         with pytest.raises(ConfigError, match="step_rise_rate"):
             ShakeConfig(step_rise_rate=bad)
     assert ShakeConfig().step_rise_rate == float("inf")
-    kw = dict(magnitudes=(0.5,), directions="axes", control_trial=False, window_s=0.2)
+    kw = dict(magnitudes=(0.5,), directions="axes", control_trial=False, window_s=0.2,
+              early_exit=False)
     inst = shake_grasps(box, _one(BOX_P, BOX_N), SceneConfig(), ShakeConfig(**kw))
     rise = shake_grasps(box, _one(BOX_P, BOX_N), SceneConfig(),
                         ShakeConfig(step_rise_rate=1.0, **kw))
@@ -265,3 +266,30 @@ def test_step_rise_rate_is_validated_and_lengthens_the_trial(box):
     held = inst.held.to_numpy() & rise.held.to_numpy()
     assert held.sum() >= 10
     assert (inst.sim_steps[held] == 100).all() and (rise.sim_steps[held] == 475).all()
+
+
+def test_early_exit_decides_every_box_trial_as_the_full_window_does(box):
+    """Step trials stop once their outcome is decided (ShakeConfig.early_exit): on two FC
+    box grasps x 12 axes x magnitudes from held to dropped, the early-exit table has the
+    same held / status in every row as the full-window one, in far fewer steps; the
+    zero-disturbance control (creep) always runs its whole window."""
+    from harness.core.errors import ConfigError
+    for bad in (dict(early_exit=1), dict(early_exit_safety=0.5), dict(early_exit_min_s=-1.0)):
+        with pytest.raises(ConfigError, match=next(iter(bad))):
+            ShakeConfig(**bad)
+    gs = _fc_grasps(box, 2)
+    kw = dict(magnitudes=(0.1, 0.5, 1.0, 2.0), capacities=())
+    full = shake_grasps(box, gs, SceneConfig(), ShakeConfig(early_exit=False, **kw))
+    fast = shake_grasps(box, gs, SceneConfig(), ShakeConfig(**kw))
+    assert full.settled.all()
+    assert {"held", "moved", "dropped"} <= set(full.status)
+    assert (full.status == fast.status).all() and (full.held == fast.held).all()
+    assert (fast.sim_steps <= full.sim_steps).all()
+    assert fast.sim_steps.sum() < 0.5 * full.sim_steps.sum()
+    ctrl = fast[fast.control]
+    assert (ctrl.sim_steps == round(ShakeConfig().window_s / SceneConfig().timestep_s)).all()
+    # A held trial's reported maxima come from its shorter window, so they can only be
+    # smaller, and here they are within the tolerances by far.
+    held = full.held.to_numpy()
+    assert (fast.rotation_deg[held] <= full.rotation_deg[held] + 1e-12).all()
+    assert np.all(np.isfinite(fast.rotation_deg.to_numpy()))

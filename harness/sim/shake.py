@@ -125,6 +125,13 @@ class ShakeConfig:
     profile_update_steps: int = 5        # ramp / shake / step rise: steps between updates
     step_rise_rate: float = math.inf     # step: rises at this many grip/s, then window_s
     control_trial: bool = True           # one zero-disturbance trial per grasp (creep)
+    # Step trials stop once their outcome is decided (docs/protocol.md, "early exit"):
+    # after early_exit_min_s of full load, when the pose and slip rates over the last two
+    # checks x early_exit_safety x the remaining window cannot reach a tolerance (or the
+    # leave threshold) not yet crossed. False: every step trial runs its whole window.
+    early_exit: bool = True
+    early_exit_min_s: float = 0.1
+    early_exit_safety: float = 4.0
     # trials.csv's analytic capacity columns (CAPACITY_COLUMNS); the circular-cone ones
     # cost ~10 ms per grasp x direction (column generation), more than the trials of a
     # fixed-magnitude sweep, so a sweep may leave them out (their columns are then NaN)
@@ -188,6 +195,11 @@ class ShakeConfig:
         if not isinstance(self.control_trial, (bool, np.bool_)):
             raise ConfigError(f"control_trial = {self.control_trial!r} must be true or false")
         object.__setattr__(self, "control_trial", bool(self.control_trial))
+        if not isinstance(self.early_exit, (bool, np.bool_)):
+            raise ConfigError(f"early_exit = {self.early_exit!r} must be true or false")
+        object.__setattr__(self, "early_exit", bool(self.early_exit))
+        _real(self, "early_exit_min_s", 0.0, 60.0, lo_open=False)
+        _real(self, "early_exit_safety", 1.0, 1e6, lo_open=False)
         caps = tuple(self.capacities)
         bad = [c for c in caps if c not in CAPACITY_COLUMNS]
         if bad or len(set(caps)) != len(caps):
@@ -609,6 +621,15 @@ class _Sim:
         done = 0
         q0 = self.quat_settled
         n_plan = self.info.frames[:, 0]        # planned inward normals, object frame
+        # Early exit (step trials under a load, after the rise): the outcome is decided once
+        # no threshold still uncrossed can be reached in the rest of the window at
+        # early_exit_safety x the fastest rate seen over the last two checks.
+        quiet = c.early_exit and profile == "step" and magnitude > 0
+        n_quiet = n_rise + int(round(c.early_exit_min_s / dt))
+        thresholds = ((tol_t, leave_t), (tol_r, leave_r), (tol_s,))
+        prev = None                            # (done, com, quat, slip) at the last check
+        last_rates = None
+        dof = self.info.object_dof
         d.xfrc_applied[:] = 0.0
         if profile == "step" and n_rise == 0:
             d.xfrc_applied[self.body] = magnitude * unit_w
@@ -663,6 +684,30 @@ class _Sim:
             if t > leave_t or r > leave_r:
                 left = True
                 break
+            if quiet and full and done >= n_rise:
+                com, quat = d.xipos[self.body].copy(), d.xquat[self.body].copy()
+                if prev is not None and done < n:
+                    span = (done - prev[0]) * dt
+                    w = d.qvel[dof[3:]]
+                    arm = float(np.linalg.norm(d.xipos[self.body] - d.xpos[self.body]))
+                    rates = np.array([
+                        max(float(np.linalg.norm(com - prev[1])) / span,
+                            float(np.linalg.norm(d.qvel[dof[:3]])
+                                  + np.linalg.norm(w) * arm)),
+                        max(_angle_deg(prev[2], quat) / span,
+                            math.degrees(float(np.linalg.norm(w)))),
+                        float(np.sqrt(np.max(np.sum((slip - prev[3]) ** 2, axis=1)))) / span])
+                    two = last_rates is not None
+                    both = np.maximum(rates, last_rates) if two else rates
+                    last_rates = rates
+                    if two and done >= n_quiet:
+                        reach = c.early_exit_safety * both * (n - done) * dt
+                        now = (t, r, s)
+                        top = (max_t, max_r, max_slip)
+                        if all(top[i] >= thr or now[i] + reach[i] < thr
+                               for i in range(3) for thr in thresholds[i]):
+                            break
+                prev = (done, com, quat, slip)
         d.xfrc_applied[self.body] = 0.0
         out = {"sim_steps": done, "ramp_held": held_mag if profile == "ramp" else math.nan,
                "ramp_break": brk}
