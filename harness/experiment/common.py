@@ -574,7 +574,7 @@ def common_stage_configs(cfg) -> tuple:
     mu = float(cfg.friction.mu[0])
     plan = PlanConfig(strategy=c.strategy, mu=mu, cone_edges=cfg.friction.cone_edges,
                       samples=c.samples, time_limit_s=c.plan_time_s,
-                      max_members=c.max_members or None)
+                      max_iterations=c.iterations or None, max_members=c.max_members or None)
     search = CommonConfig(distance_tol=c.tolerance, angle_tol_deg=c.angle_tol_deg, mu=mu,
                           q_min=c.q_min)
     task = CommonTaskConfig(grasps_per_object=c.grasps, validate=c.shake,

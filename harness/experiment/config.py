@@ -172,11 +172,14 @@ class CommonSection:
     six contact distances. angle_tol_deg: tolerance on the normal-edge angles, deg
     (0 = the friction cone's half-angle atan(mu), seed 001). samples: surface samples per
     object. grasps: planned grasps kept per object. plan_time_s: the planner's budget per
-    object, s; plan_times_s overrides it per object ({ellipsoid = 10.0}). max_members:
+    object, s; plan_times_s overrides it per object ({ellipsoid = 10.0}). iterations:
+    the deterministic budget, concurrent points per object (0 = the time budget alone, not
+    repeatable; with it the time is only a safety cap). max_members:
     cone members per concurrent point (0 = no cap). configs: configurations posed, shaken
     and drawn. best_sample: each object's best grasp (the "best per-object" comparison)
-    is the best of the matched grasps and this many more drawn uniformly. shake / pictures: run the simulation / draw the PNGs. grasp_sweep: also
-    run the grasp sweep (default: true when the config has a [planner] section).
+    is the best of the matched grasps and this many more drawn uniformly. shake /
+    pictures: run the simulation / draw the PNGs. grasp_sweep: also run the grasp sweep
+    (default: true when the config has a [planner] section).
     mu is [friction]'s (one value), cone_edges [friction]'s, the seed [sweep]'s; the
     validation uses the [simulation] and [disturbances] settings.
     """
@@ -190,6 +193,7 @@ class CommonSection:
     grasps: int = 100_000
     plan_time_s: float = 3.0
     plan_times_s: tuple[tuple[str, float], ...] = ()
+    iterations: int = 0
     max_members: int = 32
     configs: int = 3
     best_sample: int = 2000
@@ -212,6 +216,7 @@ class CommonSection:
         for name, t in self.plan_times_s:
             _need(isinstance(t, int | float) and 0 < t <= 86_400, f"plan_times_s.{name}",
                   "a number of seconds in (0, 86400]", t)
+        validate.integer(self, "iterations", 0)  # 0 = the time budget alone
         if self.max_members != 0:
             validate.integer(self, "max_members", 4)  # 0 = no cap
         validate.integer(self, "configs", 1, 1000)

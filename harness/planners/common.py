@@ -60,6 +60,7 @@ from harness.core.errors import ConfigError, HarnessError
 FEATURE_DIM = 18
 EDGES = ((0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3))
 TIE_REL = 1e-9  # areas / lengths equal up to this (relative) are ties, broken by the vector
+SINGLE_BLOCK = 256  # grasps scored at a time for an object that matched nothing
 DEGENERATE_REL = 1e-9  # |signed volume| below this * (longest edge)^3: a flat grasp
 
 # The 24 orders of four contacts, even permutations first (they keep the orientation).
@@ -504,10 +505,14 @@ def find_common(sets: Sequence[FeasibleSet], config: CommonConfig,
         if len(s) == 0:
             continue
         known = np.flatnonzero(~np.isnan(eps[k]) & (eps[k] >= config.q_min))
-        if len(known) == 0:
-            # Not scored yet (no matches): score the set's grasps to find its best.
-            ensure(k, np.arange(len(s)))
-            known = np.flatnonzero(eps[k] >= config.q_min)
+        # No feasible grasp known (it matched nothing): score the set in blocks until one
+        # is found (the planner's sets are uniform random subsets, so any block is a
+        # uniform sample; the whole set cost 1.5 ms a grasp, 150 s for 10^5).
+        for lo in range(0, len(s) if len(known) == 0 else 0, SINGLE_BLOCK):
+            ensure(k, np.arange(lo, min(lo + SINGLE_BLOCK, len(s))))
+            known = np.flatnonzero(~np.isnan(eps[k]) & (eps[k] >= config.q_min))
+            if len(known):
+                break
         if len(known) == 0:
             continue
         row = int(known[np.argmax(eps[k][known])])
