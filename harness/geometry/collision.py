@@ -117,36 +117,51 @@ class CollisionSurface:
             out[i] = t.min(axis=0), t.max(axis=0)
         return out
 
-    def on_boundary(self, points, part, normals) -> np.ndarray:
+    def on_boundary(self, points, part, normals, clearance_m: float = 0.0) -> np.ndarray:
         """(N,) bool: points of part ``part[j]``'s facets with normal ``normals[j]`` that
-        lie on the union's boundary (inside no other part; on a same-side coplanar face of
-        another part, kept only for the lower part index, so shared faces count once)."""
+        lie on the union's boundary and that a fingertip sphere of radius ``clearance_m``
+        can touch alone.
+
+        Kept when, for every other part k, the sphere touching the point from outside
+        (centre ``p + clearance_m * n``) does not enter part k: ``sdf_k(centre) >=
+        clearance_m`` (per-part signed distance ``max_f n_f . x + d_f``, 1-Lipschitz, so a
+        point inside part k always fails; near k's edges it underestimates the distance,
+        which only rejects more). With clearance 0 that is "inside no other part". A
+        point on a same-side coplanar face of another part is kept on the lower part
+        index only (shared faces count once); on any other face of another part (a
+        face-to-face seam) it is dropped. Why a clearance: CoACD's parts of a scanned box
+        are slabs 10 um apart, whose facing faces are the union's boundary but no tip can
+        reach them (benchmarks/surface.py measured 40 % of cracker_box's boundary).
+        """
         p = np.asarray(points, float)
+        nrm = np.asarray(normals, float)
+        r = float(clearance_m)
+        q = p + r * nrm
         keep = np.ones(len(p), bool)
-        lo, hi = self._boxes[:, 0] - ON_PLANE_TOL_M, self._boxes[:, 1] + ON_PLANE_TOL_M
+        pad = r + ON_PLANE_TOL_M
+        lo, hi = self._boxes[:, 0] - pad, self._boxes[:, 1] + pad
         for k, eq in enumerate(self.planes):
-            # only points in part k's bounding box can be inside it (cheap pre-filter)
+            # only a sphere centre within r of part k's box can enter it (cheap pre-filter)
             near = np.flatnonzero(keep & (part != k)
-                                  & np.all((p >= lo[k]) & (p <= hi[k]), axis=1))
+                                  & np.all((q >= lo[k]) & (q <= hi[k]), axis=1))
             if len(near) == 0:
                 continue
-            s = p[near] @ eq[:, :3].T + eq[:, 3]            # (m, F)
-            smax = s.max(axis=1)
-            inside = smax < -ON_PLANE_TOL_M
-            on = np.abs(smax) <= ON_PLANE_TOL_M
+            drop = (q[near] @ eq[:, :3].T + eq[:, 3]).max(axis=1) < r - ON_PLANE_TOL_M
+            s_p = p[near] @ eq[:, :3].T + eq[:, 3]              # (m, F)
+            on = ~drop & (np.abs(s_p.max(axis=1)) <= ON_PLANE_TOL_M)
             if on.any():
                 # on part k's boundary: a same-side coplanar face is kept on one part only
-                same = ((np.abs(s[on]) <= ON_PLANE_TOL_M)
-                        & (normals[near[on]] @ eq[:, :3].T > SAME_NORMAL_COS)).any(axis=1)
-                drop = ~(same & (part[near[on]] < k))
-                on[np.flatnonzero(on)] = drop
-            keep[near[inside | on]] = False
+                same = ((np.abs(s_p[on]) <= ON_PLANE_TOL_M)
+                        & (nrm[near[on]] @ eq[:, :3].T > SAME_NORMAL_COS)).any(axis=1)
+                drop[np.flatnonzero(on)] = ~(same & (part[near[on]] < k))
+            keep[near[drop]] = False
         return keep
 
-    def random_points(self, m: int, rng: np.random.Generator
+    def random_points(self, m: int, rng: np.random.Generator, clearance_m: float = 0.0
                       ) -> tuple[np.ndarray, np.ndarray]:
-        """``m`` uniform random points on the union's boundary and their outward normals
-        (area-weighted on the facets, those not on the boundary rejected; seeded)."""
+        """``m`` uniform random points on the union's boundary that a sphere of radius
+        ``clearance_m`` can touch (``on_boundary``) and their outward normals
+        (area-weighted on the facets, the others rejected; seeded)."""
         p_tri = self.area / self.area.sum()
         got_p: list[np.ndarray] = []
         got_n: list[np.ndarray] = []
@@ -162,7 +177,7 @@ class CollisionSurface:
             u[flip], v[flip] = 1.0 - u[flip], 1.0 - v[flip]
             pts = tri[:, 0] + u[:, None] * (tri[:, 1] - tri[:, 0]) \
                 + v[:, None] * (tri[:, 2] - tri[:, 0])
-            ok = self.on_boundary(pts, self.part[t], self.normals[t])
+            ok = self.on_boundary(pts, self.part[t], self.normals[t], clearance_m)
             frac = max(float(ok.mean()), 1e-3)
             got_p.append(pts[ok])
             got_n.append(self.normals[t[ok]])
@@ -172,20 +187,25 @@ class CollisionSurface:
         else:
             raise MeshError(f"could not draw {m} points on the collision surface in "
                             f"{_MAX_ROUNDS} rounds (accepted fraction {frac:.2g}): the "
-                            "parts' union has almost no boundary")
+                            "parts' union has almost no boundary a fingertip of radius "
+                            f"{clearance_m:g} m can touch")
         return np.concatenate(got_p)[:m], np.concatenate(got_n)[:m]
 
 
-def collision_surface_samples(parts, n: int, method: str = "even", seed: int = 0
-                              ) -> tuple[np.ndarray, np.ndarray]:
+def collision_surface_samples(parts, n: int, method: str = "even", seed: int = 0,
+                              clearance_m: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """``n`` oriented samples of the boundary of the union of convex ``parts``:
     (points (n, 3) m, object frame; outward unit normals (n, 3), each its facet's).
 
     ``parts``: a ConvexDecomposition's ``parts`` or a CollisionSurface. ``method``:
     "even" (farthest-point sampling of a seeded dense cloud of EVEN_OVERSAMPLE x n
     points, as the mesh's "even") or "random" (i.i.d. area-weighted). ``seed`` seeds
-    every random choice.
+    every random choice. ``clearance_m``: only points a sphere of this radius (the
+    fingertip's, SceneConfig.fingertip_radius_m) touches without entering another part
+    (CollisionSurface.on_boundary); 0 = every point of the union's boundary.
     """
+    if not (np.isfinite(clearance_m) and clearance_m >= 0):
+        raise MeshError(f"clearance_m must be a distance >= 0 m, got {clearance_m}")
     from harness.geometry.sampling import EVEN_MAX_CLOUD, EVEN_OVERSAMPLE, farthest_point_order
     n = int(n)
     if n < 4:
@@ -196,10 +216,10 @@ def collision_surface_samples(parts, n: int, method: str = "even", seed: int = 0
     surf = parts if isinstance(parts, CollisionSurface) else CollisionSurface.from_parts(parts)
     rng = np.random.default_rng(seed)
     if method == "random":
-        return surf.random_points(n, rng)
+        return surf.random_points(n, rng, clearance_m)
     # the same cloud size as harness.geometry.sampling.even_samples
     m = int(min(max(EVEN_OVERSAMPLE * n, 4 * n), max(EVEN_MAX_CLOUD, 2 * n)))
-    cloud, nrm = surf.random_points(m, rng)
+    cloud, nrm = surf.random_points(m, rng, clearance_m)
     order = farthest_point_order(cloud, n, int(rng.integers(m)))
     return cloud[order], nrm[order]
 

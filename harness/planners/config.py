@@ -172,13 +172,15 @@ class PlanConfig:
                                   f"{hint}valid: {', '.join(sorted(names))}")
         return dataclasses.replace(self, **changes)
 
-    def surface_samples(self, obj, seed: int, decomposition=None):
+    def surface_samples(self, obj, seed: int, decomposition=None, clearance_m: float = 0.0):
         """``obj``'s oriented surface samples for this config (samples, sample_method,
         surface): a SurfaceSamples, object frame, metres, outward unit normals.
 
         surface = "collision" samples the boundary of the union of ``decomposition``'s
         convex parts (a ConvexDecomposition; None = ``decompose(obj)`` at the default
-        CoacdParams, cached / shipped).
+        CoacdParams, cached / shipped), keeping the points a fingertip sphere of radius
+        ``clearance_m`` touches without entering another part (the pipeline passes the
+        scene's fingertip radius; harness.geometry.collision.CollisionSurface.on_boundary).
         """
         if self.surface == "mesh":
             return obj.surface_samples(self.samples, self.sample_method, seed=seed)
@@ -188,7 +190,8 @@ class PlanConfig:
             from harness.geometry.decomposition import decompose
             decomposition = decompose(obj)
         return SurfaceSamples(*collision_surface_samples(
-            decomposition.parts, self.samples, self.sample_method, seed=seed))
+            decomposition.parts, self.samples, self.sample_method, seed=seed,
+            clearance_m=clearance_m))
 
 
 def default_of(name: str):
