@@ -6,10 +6,16 @@ object once, from its disk cache). Single process. Printed, median of R runs:
 
 1. **Throughput** per profile (step: magnitudes 0.25, 0.5, 1 x 12 axes, 1 s window; shake:
    the same amplitudes at 2 Hz; ramp: one trial per axis) on the built-ins: trials/s =
-   trials / wall time of ``shake_grasps`` (scene build, grip LP and settle included); trial
-   overhead = wall time of the trial loop / bare ``mj_step`` of the same number of steps
-   from the same settled states with the row's wrench held constant (one ``mj_step(nstep)``
-   call per trial, no Python checks), measured in the same run. Targets: >= 200 step
+   trials / wall time of ``shake_grasps`` (scene build, grip LP and settle included; the
+   analytic capacity columns left out, ``capacities=()``, except on the first line, the
+   default columns: the circular-cone ones are analytic LPs, not simulation), also per
+   CPU-second of this process (a loaded shared machine deflates the wall-clock figure, not
+   this one). Step trials with the early exit (default) and with full windows, and the
+   agreement of their held / status on the same trials. Trial overhead = wall time of the
+   trial loop / bare ``mj_step`` of the same number of steps from the same settled states,
+   no Python checks: with the row's wrench held constant (one ``mj_step(nstep)`` call per
+   trial), and for ramp / shake also under the trial's own load schedule (a load that
+   changes every few steps costs MuJoCo's solver more iterations). Targets: >= 200 step
    trials/s per core, overhead <= 1.5x.
 2. **Breaking magnitudes**, 12 per grasp: wall time of the ramp (one trial per axis) vs
    bisection (1 + bisect_iters step trials per axis) on the same grasps, in the same run,
@@ -73,22 +79,55 @@ def _settled_sims(obj, grasps, scene, shake, dec):
     return out
 
 
-def _bare_trial_seconds(sims, trials) -> tuple[float, int]:
-    """Bare mj_step time of the trials' steps from the settled states (constant wrench)."""
+def _bare_trial_seconds(sims, trials, shake=None) -> tuple[float, int]:
+    """Bare mj_step time of the trials' steps from the settled states, no Python checks.
+
+    shake None: the row's wrench held constant, one mj_step(nstep) call per trial. Else
+    the trial's own load schedule (ramp / shake: the value at each chunk's midpoint, every
+    profile_update_steps steps, as the trial loop sets it): a load that changes every few
+    steps costs MuJoCo's solver more iterations than a constant one (its warm start is
+    worse), which is physics, not Python overhead.
+    """
+    import math
+
     import mujoco
+
+    from harness.sim.shake import disturbance_directions, scaled_wrench
     total, steps = 0.0, 0
     for gid, sim in sims.items():
         rows = trials[(trials.grasp_id == gid) & (trials.sim_steps > 0)]
         w = rows[["fx", "fy", "fz", "tx", "ty", "tz"]].to_numpy()
         n = rows.sim_steps.to_numpy()
+        schedule = shake is not None and shake.profile != "step"
+        if schedule:
+            dirs, labels = disturbance_directions(shake, gid)
+            unit = {lab: scaled_wrench(u, 1.0, shake.grip_force_n, sim.rho)
+                    for u, lab in zip(dirs, labels, strict=True)}
+            dt, ch = sim.sc.timestep_s, shake.profile_update_steps
         for k in range(len(rows)):
             mujoco.mj_setState(sim.m, sim.d, sim.state, sim.state_spec)
             sim.d.xfrc_applied[:] = 0
             sim.d.xfrc_applied[sim.body] = w[k]
+            nk = int(n[k])
             t0 = time.perf_counter()
-            mujoco.mj_step(sim.m, sim.d, int(n[k]))
+            if not schedule:
+                mujoco.mj_step(sim.m, sim.d, nk)
+            else:
+                uw = unit[rows.direction.iloc[k]]
+                amp = float(rows.magnitude.iloc[k])
+                done = 0
+                while done < nk:
+                    kk = min(ch, nk - done)
+                    tm = (done + 0.5 * kk) * dt
+                    if shake.profile == "ramp":
+                        sim.d.xfrc_applied[sim.body] = shake.ramp_rate * tm * uw
+                    else:
+                        sim.d.xfrc_applied[sim.body] = amp * math.sin(
+                            2 * math.pi * shake.shake_frequency_hz * tm) * uw
+                    mujoco.mj_step(sim.m, sim.d, kk)
+                    done += kk
             total += time.perf_counter() - t0
-            steps += int(n[k])
+            steps += nk
     return total, steps
 
 
@@ -113,31 +152,58 @@ def throughput(objs, sets, decs, runs: int) -> None:
     scene = SceneConfig()
     print(f"\n== 1. throughput (scene: noslip {scene.noslip_iterations}, impratio "
           f"{scene.impratio}, dt {scene.timestep_s} s) ==")
-    for profile in ("step", "ramp", "shake"):
-        shake = ShakeConfig(profile=profile, control_trial=False)
+    base = dict(control_trial=False, capacities=())
+    configs = {
+        "step, default capacity columns": ShakeConfig(control_trial=False),
+        "step": ShakeConfig(**base),
+        "step, early_exit off (full windows)": ShakeConfig(early_exit=False, **base),
+        "ramp": ShakeConfig(profile="ramp", **base),
+        "shake": ShakeConfig(profile="shake", **base)}
+    tables: dict[str, list] = {}
+    for name, shake in configs.items():
         res = []
         for _ in range(runs):
-            wall = loop = bare = 0.0
+            wall = cpu = loop = bare = bare_s = 0.0
             n_trials = n_sim = steps = 0
+            tabs = []
             for o in objs:
-                t0 = time.perf_counter()
+                t0, c0 = time.perf_counter(), time.process_time()
                 df = shake_grasps(o, sets[o.name], scene, shake, decs[o.name])
                 wall += time.perf_counter() - t0
+                cpu += time.process_time() - c0
+                tabs.append(df)
                 n_trials += len(df)
                 n_sim += int((df.sim_steps > 0).sum())
                 sims = _settled_sims(o, sets[o.name], scene, shake, decs[o.name])
                 loop += _loop_seconds(sims, shake)
                 b, s = _bare_trial_seconds(sims, df)
                 bare, steps = bare + b, steps + s
-            res.append({"tps": n_trials / wall, "sim_tps": n_sim / wall,
-                        "overhead": loop / bare, "us": 1e6 * bare / max(steps, 1),
-                        "steps": steps / max(n_sim, 1), "trials": n_trials})
+                bare_s += _bare_trial_seconds(sims, df, shake)[0]
+            tables[name] = tabs
+            res.append({"tps": n_trials / wall, "cpu_tps": n_trials / cpu,
+                        "sim_tps": n_sim / wall,
+                        "overhead": loop / bare, "overhead_s": loop / bare_s,
+                        "us": 1e6 * bare / max(steps, 1), "steps": steps / max(n_sim, 1),
+                        "trials": n_trials})
         med = {k: statistics.median(r[k] for r in res) for k in res[0]}
         runs_tps = ", ".join(f"{r['tps']:.1f}" for r in res)
-        print(f"{profile:5s}: {med['tps']:.1f} trials/s per core (runs {runs_tps}; "
-              f"{med['sim_tps']:.1f} simulated), trial-loop overhead {med['overhead']:.2f}x "
-              f"bare mj_step ({med['us']:.1f} us/step bare, {med['steps']:.0f} steps per "
-              f"simulated trial, {med['trials']:.0f} trials per run)")
+        sched = ("" if shake.profile == "step" else
+                 f", {med['overhead_s']:.2f}x bare mj_step under the same load schedule")
+        print(f"{name}: {med['tps']:.1f} trials/s per core (runs {runs_tps}; "
+              f"{med['sim_tps']:.1f} simulated; {med['cpu_tps']:.1f} per CPU-second of "
+              "this process), trial-loop overhead {med['overhead']:.2f}x "
+              f"bare mj_step with a constant wrench{sched} ({med['us']:.1f} us/step bare, "
+              f"{med['steps']:.0f} steps per simulated trial, {med['trials']:.0f} trials "
+              "per run)")
+    full = tables["step, early_exit off (full windows)"]
+    fast = tables["step"]
+    agree = sum(int(((a.status == b.status) & (a.held == b.held)).sum())
+                for a, b in zip(full, fast, strict=True))
+    total = sum(len(a) for a in full)
+    steps_full = sum(int(a.sim_steps.sum()) for a in full)
+    steps_fast = sum(int(b.sim_steps.sum()) for b in fast)
+    print(f"early exit vs full windows, same trials: held and status agree on {agree}/{total}; "
+          f"steps {steps_full} -> {steps_fast} (x{steps_full / max(steps_fast, 1):.2f} fewer)")
     print("targets: >= 200 step trials/s per core, overhead <= 1.5x")
 
 

@@ -387,7 +387,7 @@ class _Sim:
 
     # -- helpers --
     def _warnings(self) -> int:
-        return int(np.sum(self.d.warning.number[self.warn_ids]))
+        return int(self.d.warning.number[self.warn_ids].sum())
 
     def _run(self, nstep: int) -> None:
         self.mj.mj_step(self.m, self.d, nstep)
@@ -398,11 +398,14 @@ class _Sim:
 
     def _bad(self) -> bool:
         d = self.d
-        if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
+        # (math on 3-vectors and array methods: numpy's function wrappers cost more than
+        # the arithmetic; same values as np.linalg.norm.)
+        if not (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()):
             return True
         v = d.qvel[self.info.object_dof]
-        return bool(np.linalg.norm(v[:3]) > self.c.max_speed_mps
-                    or np.linalg.norm(v[3:]) > self.c.max_angular_speed_rad_s
+        lin, ang = v[:3], v[3:]
+        return bool(math.sqrt(float(lin @ lin)) > self.c.max_speed_mps
+                    or math.sqrt(float(ang @ ang)) > self.c.max_angular_speed_rad_s
                     or self._warnings() > 0)
 
     def _penetration(self) -> float:
@@ -621,6 +624,8 @@ class _Sim:
         done = 0
         q0 = self.quat_settled
         n_plan = self.info.frames[:, 0]        # planned inward normals, object frame
+        body, tip_bodies = self.body, self.info.finger_bodies
+        com_s, tips_s = self.com_settled, self.tips_settled
         # Early exit (step trials under a load, after the rise): the outcome is decided once
         # no threshold still uncrossed can be reached in the rest of the window at
         # early_exit_safety x the fastest rate seen over the last two checks.
@@ -660,11 +665,15 @@ class _Sim:
             if full and self._bad():
                 unstable = True
                 break
-            t = float(np.linalg.norm(d.xipos[self.body] - self.com_settled))
-            r = _angle_deg(q0, d.xquat[self.body])
-            dl = self._tips_local() - self.tips_settled
-            slip = dl - np.sum(dl * n_plan, axis=1, keepdims=True) * n_plan
-            s = float(np.sqrt(np.max(np.sum(slip * slip, axis=1))))
+            # (The same arithmetic as np.linalg.norm, _angle_deg and _tips_local, written
+            # with array methods: this runs every profile_update_steps steps, and numpy's
+            # function wrappers cost as much as the five steps; benchmarks/shake.py.)
+            dx = d.xipos[body] - com_s
+            t = math.sqrt(float(dx @ dx))
+            r = math.degrees(2.0 * math.acos(min(1.0, abs(float(q0 @ d.xquat[body])))))
+            dl = (d.xpos[tip_bodies] - d.xpos[body]) @ d.xmat[body].reshape(3, 3) - tips_s
+            slip = dl - (dl * n_plan).sum(axis=1, keepdims=True) * n_plan
+            s = math.sqrt(float((slip * slip).sum(axis=1).max()))
             if not (math.isfinite(t) and math.isfinite(r) and math.isfinite(s)):
                 unstable = True
                 break
