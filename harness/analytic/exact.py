@@ -18,9 +18,11 @@ relative gap. No polygon is involved, so the value does not depend on how one is
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
-from harness.analytic.hull import inradius
+from harness.analytic.hull import FC_TOL, inradius, qhull
 
 EXACT_TOL = 1e-7  # certified relative gap between lower and upper bound (issue: 1e-6)
 
@@ -71,8 +73,328 @@ def eps_exact_one(points: np.ndarray, normals: np.ndarray, com: np.ndarray, rho:
                   mu: float, start: np.ndarray, model: str = "l1", hull=None,
                   tol: float = EXACT_TOL) -> float:
     """eps of one grasp with circular cones; ``start`` (n, 6): wrenches inside the GWS
-    (e.g. an inscribed polygon's), ``hull`` their ready hull if any."""
+    (e.g. an inscribed polygon's), ``hull`` their ready hull if any.
+
+    L1: :func:`eps_l1_newton` (a KKT point of min h on the unit sphere, ~4x faster), with
+    the certified cutting planes of :func:`eps_exact_certified` wherever it does not
+    answer; Linf: the cutting planes."""
+    r = np.asarray(points, float) - np.asarray(com, float)
+    n_in = -np.asarray(normals, float)
+    if model == "l1":
+        e = eps_l1_newton(r, n_in, mu, rho, start, hull)
+        if e is not None:
+            return e
+    return eps_exact_certified(points, normals, com, rho, mu, start, model, hull, tol)
+
+
+def eps_exact_certified(points: np.ndarray, normals: np.ndarray, com: np.ndarray, rho: float,
+                        mu: float, start: np.ndarray, model: str = "l1", hull=None,
+                        tol: float = EXACT_TOL) -> float:
+    """:func:`eps_exact_one` by cutting planes only (:func:`harness.analytic.hull.inradius`):
+    a lower bound within ``tol`` (relative) of eps, certified by the inner hull."""
     r = np.asarray(points, float) - np.asarray(com, float)
     n_in = -np.asarray(normals, float)
     sup = l1_support(r, n_in, mu, rho) if model == "l1" else linf_support(r, n_in, mu, rho)
     return inradius(start, sup, tol, hull=hull)
+
+
+# ---- the fast path: active-set Newton on the KKT system ---------------------------------
+NEWTON_ITERS = 12  # Newton steps per start (converging ones take 4-8; see docs/metrics.md)
+KKT_TOL = 1e-12  # converged: KKT residual (wrench units ~1) and multiplier signs to this
+SETTLE_TOL = 1e-8  # KKT residual below which the touching face may change
+SETTLE_STEPS = 6  # ... or after this many steps without reaching it
+MAX_STEP = 0.5  # largest step of u per Newton iteration (unit sphere): damps far starts
+KINK = 1e-9  # |B_i^T u| at or below this: the whole disk i touches (FLAT)
+INACTIVE, CURVED, FLAT = 0, 1, 2  # a contact's part in the touching face: none, one point, all
+
+
+@dataclass(frozen=True)
+class Disks:
+    """The k disks of unit-normal-force wrenches of one grasp, as ``C_i + mu B_i tau``,
+    |tau| <= 1: ``C`` (k, 6) = W_i n_i and ``B`` (k, 6, 2) = W_i [t1, t2] with ``W_i f =
+    (f, r_i x f / rho)``, so ``h_i(u) = C_i . u + mu |B_i^T u|`` (B_i^T u: a_i's
+    tangential coordinates). ``Bm`` (6, 2k) and ``Bb`` (2k, 6k, block diagonal) hold B
+    for the two products every Newton step makes."""
+
+    C: np.ndarray
+    B: np.ndarray
+    Bm: np.ndarray
+    Bb: np.ndarray
+    mu: float
+
+    @classmethod
+    def of(cls, r: np.ndarray, n_in: np.ndarray, mu: float, rho: float) -> Disks:
+        """From contact points minus the reference point r (k, 3) (m), inward unit normals
+        n_in (k, 3) and the torque scale rho (m). Any orthonormal tangents: h does not
+        depend on the choice."""
+        from harness.analytic.friction import tangent_frames
+        t1, t2 = tangent_frames(n_in)
+        f = np.stack([n_in, t1, t2], axis=1)  # (k, 3, 3): forces n, t1, t2
+        w = np.concatenate([f, np.cross(r[:, None], f) / rho], axis=-1)  # (k, 3, 6)
+        C, B = w[:, 0], np.swapaxes(w[:, 1:], 1, 2)
+        k = len(C)
+        Bb = np.zeros((2 * k, 6 * k))
+        for i in range(k):
+            Bb[2 * i:2 * i + 2, 6 * i:6 * i + 6] = B[i].T
+        return cls(C, B, B.transpose(1, 0, 2).reshape(6, 2 * k), Bb, float(mu))
+
+    def terms(self, u: np.ndarray):
+        """For directions u (q, 6): h (q, k), support points p (q, k, 6), curvature
+        directions g (q, k, 6), |B^T u| (q, k; 1 where 0) and B^T u (q, k, 2). The Hessian
+        of h_i is ``mu / |B_i^T u| g_i g_i^T`` (rank one: the disk's rim curvature)."""
+        q, k = len(u), len(self.C)
+        al = (u @ self.Bm).reshape(q, k, 2)
+        na = np.sqrt(np.einsum("qij,qij->qi", al, al))
+        safe = np.where(na > 1e-300, na, 1.0)
+        ah = al / safe[..., None]
+        h = u @ self.C.T + self.mu * na
+        p = self.C + self.mu * (ah.reshape(q, 2 * k) @ self.Bb).reshape(q, k, 6)
+        perp = ah[..., ::-1] * np.array([-1.0, 1.0])
+        g = (perp.reshape(q, 2 * k) @ self.Bb).reshape(q, k, 6)
+        return h, p, g, safe, al
+
+    def h(self, u: np.ndarray) -> np.ndarray:
+        """(q, k) per-contact support values for directions u (q, 6)."""
+        al = (u @ self.Bm).reshape(len(u), len(self.C), 2)
+        return u @ self.C.T + self.mu * np.sqrt(np.einsum("qij,qij->qi", al, al))
+
+
+def _residual(D: Disks, u, t, nu, md, la, be, terms):
+    """KKT residual (q, 8 + 3k) of :func:`newton_l1`'s system at the given state."""
+    h, p, g, na, al = terms
+    cur, flat, off = md == CURVED, md == FLAT, md == INACTIVE
+    lc = np.where(off, 0.0, la)
+    k = len(D.C)
+    r0 = 8 + 3 * np.arange(k)
+    R = np.empty((len(u), 8 + 3 * k))
+    R[:, :6] = (np.einsum("qi,qia->qa", np.where(cur, lc, 0.0), p)
+                + np.where(flat, lc, 0.0) @ D.C
+                + np.where(flat[..., None], be, 0.0).reshape(len(u), -1) @ D.Bm.T
+                - nu[:, None] * u)
+    R[:, 6] = lc.sum(axis=1) - 1.0
+    R[:, 7] = 0.5 * (np.einsum("qa,qa->q", u, u) - 1.0)
+    R[:, r0] = np.where(off, la, np.where(flat, u @ D.C.T, h) - t[:, None])
+    R[:, r0[:, None] + [1, 2]] = np.where(flat[..., None], al, be)
+    return R
+
+
+def newton_l1(D: Disks, u: np.ndarray, mode: np.ndarray, lam: np.ndarray,
+              beta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Local minima of ``h(u) = max_i h_i(u)`` on the unit sphere, from q starts at once.
+
+    KKT of min t s.t. h_i(u) <= t, |u| = 1: ``sum_i lam_i s_i = nu u`` with s_i in the
+    subdifferential of h_i, ``h_i(u) = t`` where lam_i > 0, ``sum lam_i = 1``, |u| = 1 (then
+    nu = t and the touching point t u lies in the convex hull of the disks' touching
+    parts). A contact's part (``mode``) is INACTIVE (lam_i = 0), CURVED (B_i^T u != 0:
+    h_i smooth, s_i = p_i(u) its one support point) or FLAT (B_i^T u = 0: the whole disk
+    touches, h_i has a cone kink there and s_i = C_i + B_i beta_i / lam_i is any disk
+    point, ``|beta_i| <= mu lam_i``; three vertices of a polygon on a facet make it so).
+    Newton on z = (u, t, nu, (lam_i, beta_i)_i), 8 + 3k unknowns, exact Hessian. Once the
+    current face is (nearly) solved, a negative lam makes its contact INACTIVE, a FLAT
+    contact whose beta leaves the disk turns CURVED, a CURVED one reaching its kink turns
+    FLAT and an inactive one above t enters (changing it at every step makes a small
+    multiplier cycle in and out: measured, most starts then never converge).
+
+    u (q, 6) start directions, mode (q, k), lam (q, k), beta (q, k, 2) start states.
+    Returns (eps (q,): h at the converged unit u, +inf where not converged in
+    NEWTON_ITERS steps; u (q, 6); mode; lam). Every finite value is an upper bound of eps
+    (h(u) >= eps for every unit u), and eps itself where the start lay in the global
+    minimum's basin.
+    """
+    q, k = mode.shape
+    mu = D.mu
+    n = 8 + 3 * k
+    u = u / np.linalg.norm(u, axis=1, keepdims=True)
+    mode, lam, beta = mode.copy(), lam.copy(), beta.copy()
+    t = np.where(mode > 0, D.h(u), -np.inf).max(axis=1)
+    nu = t.copy()
+    ok = np.zeros(q, bool)
+    since = np.zeros(q, int)  # steps since the touching face last changed
+    live = np.arange(q)
+    i6, r0 = np.arange(6), 8 + 3 * np.arange(k)
+    BT = np.swapaxes(D.B, 1, 2)  # (k, 2, 6)
+    for _ in range(NEWTON_ITERS):
+        uu, tt, nn = u[live], t[live], nu[live]
+        md, la, be = mode[live], lam[live], beta[live]
+        terms = D.terms(uu)
+        h, _, _, na, al = terms
+        R = _residual(D, uu, tt, nn, md, la, be, terms)
+        off = md == INACTIVE
+        over = np.where(off, h - tt[:, None], -np.inf)
+        neg = np.where(off, np.inf, la)
+        nb = np.sqrt(np.einsum("qij,qij->qi", be, be))
+        outside = (md == FLAT) & (nb > mu * la * (1 + 1e-9) + KKT_TOL)
+        kink = (md == CURVED) & (na <= KINK)
+        res = np.abs(R).max(axis=1)
+        conv = ((res <= KKT_TOL) & (over.max(axis=1) <= KKT_TOL)
+                & (neg.min(axis=1) >= -KKT_TOL) & ~outside.any(axis=1) & ~kink.any(axis=1))
+        ok[live[conv]] = True
+        settle = ((res <= SETTLE_TOL) | (since[live] >= SETTLE_STEPS)) & ~conv
+        drop = (neg.min(axis=1) < -KKT_TOL) & ((md > 0).sum(axis=1) > 1) & settle
+        j = np.argmin(neg, axis=1)
+        md[drop, j[drop]] = INACTIVE
+        la[drop, j[drop]] = 0.0
+        be[drop, j[drop]] = 0.0
+        swap = outside & (settle & ~drop)[:, None]
+        if swap.any():  # beta past the rim: one curved support point in its direction
+            qi, ci = np.nonzero(swap)
+            uu[qi] += 1e-6 * np.einsum("qaj,qj->qa", D.B[ci], be[qi, ci] / nb[qi, ci, None])
+            md[qi, ci] = CURVED
+            be[qi, ci] = 0.0
+        fold = kink & ~(drop[:, None] | swap)  # at the kink: the whole disk touches
+        md[fold] = FLAT
+        be[fold] = mu * la[fold, None] * al[fold] / na[fold, None]
+        add = (over.max(axis=1) > KKT_TOL) & settle & ~drop & ~swap.any(axis=1)
+        j = np.argmax(over, axis=1)
+        md[add, j[add]] = np.where(na[add, j[add]] <= KINK, FLAT, CURVED)
+        changed = drop | swap.any(axis=1) | fold.any(axis=1) | add
+        mode[live], lam[live], beta[live] = md, la, be
+        since[live] = np.where(changed, 0, since[live] + 1)
+        keep = ~conv
+        live = live[keep]
+        if not len(live):
+            break
+        uu, tt, nn, md, la, be = uu[keep], tt[keep], nn[keep], md[keep], la[keep], be[keep]
+        if changed[keep].any():  # the state moved: terms and residual there
+            uu /= np.linalg.norm(uu, axis=1, keepdims=True)
+            terms = D.terms(uu)
+            R = _residual(D, uu, tt, nn, md, la, be, terms)
+        else:
+            terms = tuple(x[keep] for x in terms)
+            R = R[keep]
+        _, p, g, na, _ = terms
+        cur, flat, off = md == CURVED, md == FLAT, md == INACTIVE
+        lc = np.where(off, 0.0, la)
+        m = len(live)
+        J = np.zeros((m, n, n))
+        J[:, :6, :6] = np.einsum("qia,qib->qab", np.where(cur, mu * lc / na, 0.0)[..., None]
+                                 * g, g)
+        J[:, i6, i6] -= nn[:, None]
+        J[:, :6, 7] = -uu
+        grad = np.where(cur[..., None], p, 0.0) + np.where(flat[..., None], D.C, 0.0)
+        J[:, :6, r0] = np.swapaxes(grad, 1, 2)  # column lam_i: p_i (curved), C_i (flat)
+        fb = np.where(flat[..., None, None], BT, 0.0)  # (m, k, 2, 6)
+        J[:, :6, r0 + 1] = np.swapaxes(fb[:, :, 0], 1, 2)  # columns beta_i: B_i (flat)
+        J[:, :6, r0 + 2] = np.swapaxes(fb[:, :, 1], 1, 2)
+        J[:, 6, r0] = ~off
+        J[:, 7, :6] = uu
+        J[:, r0, :6] = grad  # row i: h_i - t, or lam_i = 0 (inactive)
+        J[:, r0, 6] = -1.0 * ~off
+        J[:, r0, r0] = off
+        J[:, r0 + 1, :6] = fb[:, :, 0]  # rows beta_i: B_i^T u = 0 (flat), or beta_i = 0
+        J[:, r0 + 2, :6] = fb[:, :, 1]
+        J[:, r0 + 1, r0 + 1] = ~flat
+        J[:, r0 + 2, r0 + 2] = ~flat
+        try:
+            dz = np.linalg.solve(J, -R[..., None])[..., 0]
+        except np.linalg.LinAlgError:  # a singular face: least squares, start by start
+            dz = np.stack([np.linalg.lstsq(Jq, -Rq, rcond=None)[0]
+                           for Jq, Rq in zip(J, R, strict=True)])
+        du = np.linalg.norm(dz[:, :6], axis=1)
+        dz *= np.minimum(1.0, MAX_STEP / np.maximum(du, 1e-300))[:, None]
+        un = uu + dz[:, :6]
+        u[live] = un / np.linalg.norm(un, axis=1, keepdims=True)
+        t[live] = tt + dz[:, 6]
+        nu[live] = nn + dz[:, 7]
+        lam[live] = np.where(off, 0.0, la + dz[:, r0])
+        beta[live] = np.where(flat[..., None], be + dz[:, r0[:, None] + [1, 2]], 0.0)
+    eps = np.full(q, np.inf)
+    if ok.any():
+        eps[ok] = D.h(u[ok]).max(axis=1)
+    return eps, u, mode, lam
+
+
+def is_saddle(D: Disks, u: np.ndarray, mode: np.ndarray, lam: np.ndarray, t: float) -> bool:
+    """Whether the KKT point (u, mode, lam, value t) of :func:`newton_l1` is a saddle: on
+    the directions d that keep every touching part touching to first order (p_i . d = 0
+    for curved contacts, C_i . d = 0 and B_i^T d = 0 for flat ones, u . d = 0), h changes
+    by ``d^T (sum lam_i H_i - t I) d / 2``; a negative value there is a saddle of the max
+    (Newton on the KKT system converges to those as readily as to minima)."""
+    _, p, g, na, _ = D.terms(u[None])
+    cur, flat = mode == CURVED, mode == FLAT
+    A = np.vstack([u[None], p[0][cur], D.C[flat]] + [D.B[i].T for i in np.flatnonzero(flat)])
+    _, sv, vt = np.linalg.svd(A)
+    N = vt[int((sv > 1e-9 * sv[0]).sum()):].T  # (6, free) directions along the face
+    if N.shape[1] == 0:
+        return False
+    H = np.einsum("i,ia,ib->ab", np.where(cur, D.mu * lam / na[0], 0.0), g[0], g[0])
+    H -= t * np.eye(6)
+    return bool(np.linalg.eigvalsh(N.T @ H @ N)[0] < -1e-9 * max(1.0, abs(t)))
+
+
+def start_contacts(start: np.ndarray, D: Disks) -> np.ndarray:
+    """(n,) the contact whose disk plane each start point lies on (to 1e-9 of the scale),
+    -1 for none (then it seeds no active set)."""
+    Q = np.linalg.qr(D.B)[0]  # (k, 6, 2) orthonormal basis of each disk's plane
+    d = start[:, None, :] - D.C[None]  # (n, k, 6)
+    off = d - np.einsum("kaj,nkj->nka", Q, np.einsum("kaj,nka->nkj", Q, d))
+    res = np.linalg.norm(off, axis=-1)
+    i = np.argmin(res, axis=1)
+    scale = max(1.0, float(np.abs(start).max()))
+    return np.where(res[np.arange(len(start)), i] <= 1e-9 * scale, i, -1)
+
+
+def eps_l1_newton(r: np.ndarray, n_in: np.ndarray, mu: float, rho: float, start: np.ndarray,
+                  hull=None) -> float | None:
+    """eps of the circular-cone L1 GWS by :func:`newton_l1`, or None where this path does
+    not answer (the caller then runs the certified cutting planes).
+
+    r: (k, 3) contact points minus the reference point (m); n_in: (k, 3) inward unit
+    normals; ``start`` (n, 6) points of the body (the inscribed polygons' wrenches) and
+    ``hull`` their ready hull. Starts: every facet of conv(start) with offset <= the
+    smallest support value over all facet normals (the ray from the origin to the
+    nearest boundary point x* = eps u* leaves conv(start), which lies inside the body,
+    through a facet of offset <= eps), each with the face its vertices give (a contact
+    with three vertices on the facet FLAT, with one or two CURVED) and multipliers from
+    the facet point nearest the origin. The answer: the lowest converged non-saddle
+    value. None when the origin is not inside conv(start) (a grasp FC at most with
+    circular cones), when no start converged, or when the answer exceeds a facet normal's
+    support value (the minimum was missed). Agreement with the certified value: tests and
+    docs/metrics.md.
+    """
+    start = np.asarray(start, float)
+    if hull is None:
+        hull = qhull(start)
+    if hull is None:
+        return None
+    eq = hull.equations
+    off, nrm = -eq[:, -1], eq[:, :6]
+    if not off.min() > FC_TOL:
+        return None
+    D = Disks.of(np.asarray(r, float), np.asarray(n_in, float), mu, rho)
+    k = len(D.C)
+    upper = float(D.h(nrm).max(axis=1).min())
+    cand = np.flatnonzero(off <= upper * (1 + 1e-9))
+    simp = hull.simplices[cand]
+    v = start[simp]  # (q, 6, 6)
+    try:  # barycentric weights of the facet's point nearest the origin (off * normal)
+        bary = np.linalg.solve(np.swapaxes(v, 1, 2), (off[cand, None] * nrm[cand])[..., None])
+        bary = bary[..., 0]
+    except np.linalg.LinAlgError:
+        bary = np.full(simp.shape, 1.0 / simp.shape[1])
+    cid = start_contacts(start, D)[simp]
+    q = len(cand)
+    lam = np.zeros((q, k))
+    cnt = np.zeros((q, k), int)
+    dsum = np.zeros((q, k, 6))  # sum of bary (w_v - C_i) over contact i's vertices
+    for j in range(simp.shape[1]):
+        ok = cid[:, j] >= 0
+        c = cid[ok, j]
+        lam[ok, c] += bary[ok, j]
+        cnt[ok, c] += 1
+        dsum[ok, c] += bary[ok, j, None] * (v[ok, j] - D.C[c])
+    # three vertices of one polygon span its plane: the facet holds that whole disk's plane
+    mode = np.where(cnt >= 3, FLAT, np.where(cnt > 0, CURVED, INACTIVE))
+    beta = np.einsum("kja,qka->qkj", np.linalg.pinv(D.B), dsum) * (mode == FLAT)[..., None]
+    eps, u, md, la = newton_l1(D, nrm[cand], mode, lam, beta)
+    fin = np.flatnonzero(np.isfinite(eps))
+    best = np.inf
+    # one saddle check per distinct point reached (most starts share their end), lowest first
+    _, first = np.unique(np.round(u[fin], 9), axis=0, return_index=True)
+    for j in fin[first][np.argsort(eps[fin[first]])]:
+        if not is_saddle(D, u[j], md[j], la[j], eps[j]):
+            best = float(eps[j])
+            break
+    if not np.isfinite(best) or best > upper * (1 + 1e-12):
+        return None
+    return best
