@@ -12,7 +12,9 @@ Printed per object x surface, over the planned force-closure grasps (the metric'
 the fraction whose scene stopped at the geometry check (``geometry_mismatch``), whose
 settle failed (``settle_failed``), that stopped at another pre-disturbance status
 (``no_contact``, ``jammed``, ``settle_unstable``), that ``settled`` (were disturbed), and
-the hold rate among the settled grasps' disturbed trials (control rows excluded); then
+the hold rate among the settled grasps' disturbed trials (control rows excluded) and end
+to end (held trials / (FC grasps x 12 axis trials), never-disturbed grasps count as not
+held); then
 pooled over the scans, the built-ins and all. Timing: the sample stage's wall time per
 surface, median of ``--runs`` runs (the decomposition is loaded beforehand, not timed).
 
@@ -39,6 +41,7 @@ BUILTINS = ("box", "l_shape", "cup")
 SURFACES = ("mesh", "collision")
 OTHER = ("no_contact", "jammed", "settle_unstable")
 MU = 0.5
+N_AXES = 12   # hold trials per grasp: the 12 signed axis wrenches (the control excluded)
 
 
 def _config(name: str, strategy: str, surface: str, grasps: int, out: str):
@@ -71,8 +74,11 @@ def _row(counts: dict, held: int, disturbed: int) -> str:
     n = counts["fc"]
     f = (lambda k: f"{counts[k] / n:6.3f}") if n else (lambda k: "   nan")
     hold = f"{held / disturbed:6.3f}" if disturbed else "   nan"
+    # end to end: held trials over every FC grasp's 12 axis trials (never disturbed = not
+    # held), the rate a user of the planned grasps sees
+    e2e = f"{held / (n * N_AXES):6.3f}" if n else "   nan"
     return (f"{n:4d} {f('geometry_mismatch')} {f('settle_failed')} {f('other')} "
-            f"{f('settled')} {hold}  ({held}/{disturbed})")
+            f"{f('settled')} {hold}  ({held}/{disturbed}) {e2e}")
 
 
 def main() -> int:
@@ -96,7 +102,8 @@ def main() -> int:
     print(f"surface benchmark: {len(names)} objects x {strategies} x {SURFACES}, "
           f"{args.grasps} grasps kept per task, seed 0, mu {MU}")
     print("columns: FC grasps, fraction geometry_mismatch / settle_failed / other "
-          f"({', '.join(OTHER)}) / settled, hold rate among settled (held/disturbed)")
+          f"({', '.join(OTHER)}) / settled, hold rate among settled (held/disturbed), "
+          "hold rate end to end (held / FC grasps x 12)")
     pooled = {(grp, s): {"fc": 0, "geometry_mismatch": 0, "settle_failed": 0, "other": 0,
                          "settled": 0, "held": 0, "disturbed": 0, "eps": []}
               for grp in ("scans", "built-ins", "all") for s in SURFACES}

@@ -1,7 +1,9 @@
 """Every shipped model (models/manifest.toml) through plan -> score -> shake, small budgets.
 
 Real meshes, real CoACD parts (the ones shipped in models/parts, so no cold CoACD run),
-real MuJoCo. Per model: the planned grasps are force closure by the metric; every trial
+real MuJoCo. Grasps are planned on the collision surface (PlanConfig.surface =
+"collision": the boundary of the parts' union). Per model: the planned grasps are force
+closure by the metric; no contact fails the scene's geometry check; every trial
 row of every grasp is there (the control plus the 12 signed axis wrenches); statuses
 come from the documented sets; a disturbed trial has every measured column finite; the
 simulated body's mass, centre of mass and inertia are trimesh's; at least one grasp
@@ -31,16 +33,13 @@ MEASURED = ("translation_m", "rotation_deg", "max_slip_m", "max_tip_force_n",
             "grip_force_min_n", "grip_force_max_n", "sim_steps")
 # Models on which no planned grasp of this test's budget settles, with the measured cause
 # (a finding, reported; strict: the test must fail there, and only at the settle check).
-# On both, every one of the 6 grasps stops at the scene's geometry check (planned contact
-# vs the CoACD parts, ShakeConfig.geometry_tol_m = 2 mm, geometry_tol_deg = 15 deg): both
-# are scans that are not watertight, decomposed with CoACD's manifold preprocessing.
-NO_SETTLE: dict[str, str] = {
-    "tomato_soup_can": "6/6 grasps geometry_mismatch: contacts 1.0-1.5 mm inside the parts, "
-                       "planned normals 26-99 deg off the parts' (measured; 8 of 20 grasps "
-                       "settle at 8 points x 20 grasps)",
-    "mustard_bottle": "6/6 grasps geometry_mismatch: contacts 1.2-3.3 mm inside the parts, "
-                      "planned normals 7-146 deg off the parts' (measured)",
-}
+# Planned on the mesh, tomato_soup_can and mustard_bottle had 6/6 grasps stop at the
+# scene's geometry check (contacts 1.0-3.3 mm inside the CoACD parts, planned normals
+# 7-146 deg off the parts'); planned on the collision surface (PlanConfig.surface =
+# "collision", below) every planned contact is on the parts and both settle (measured:
+# benchmarks/surface.py, docs/planners.md "Which surface to plan on").
+NO_SETTLE: dict[str, str] = {}
+SURFACE = "collision"
 
 
 class NoGraspSettled(AssertionError):
@@ -58,13 +57,13 @@ def _config(name: str, out):
     return config_from_dict({
         "sweep": {"name": "models", "seed": 0, "output": str(out)},
         "objects": {"names": [name]},
-        # near_cm: 8 concurrent points, 6 grasps kept (a uniform draw of all found). On
-        # the scans many planned grasps are geometry mismatches (a contact normal > 15 deg
-        # off the CoACD parts', up to 177 deg at the can's rim): at 2 points x 6 grasps
-        # the can had none that settled, at 8 points x 6 one (measured). The clock is
-        # only a safety cap.
+        # near_cm: 8 concurrent points, 6 grasps kept (a uniform draw of all found),
+        # sampled on the collision surface (the parts the simulation touches; on the
+        # mesh, the scans' contacts are geometry mismatches). The clock is only a safety
+        # cap.
         "planner": {"strategies": [STRATEGY], "max_iterations": 8, "max_grasps": 6,
-                    "keep_grasps": 6, "samples": 200, "time_limit_s": 60.0},
+                    "keep_grasps": 6, "samples": 200, "time_limit_s": 60.0,
+                    "surface": SURFACE},
         "friction": {"mu": [MU]},
         "simulation": {"window_s": 0.2},
         "disturbances": {"magnitudes": [0.2], "directions": "axes"},
@@ -129,6 +128,11 @@ def test_model_plan_score_shake(name, tmp_path):
     for col in MEASURED:
         assert_finite(disturbed[col].to_numpy(float))
     assert (disturbed["held"].astype(bool) == (disturbed["status"] == "held")).all()
+
+    # planned on the collision surface: every contact passes the scene's geometry check
+    assert not (t["status"] == "geometry_mismatch").any()
+    assert_finite(t["geometry_distance_m"].to_numpy(float))
+    assert (t["geometry_distance_m"].abs() <= 1e-9).all()
 
     settled = g["settled"].astype(bool)
     causes = t.loc[~t["status"].isin(TRIAL_STATUSES), "status"].value_counts().to_dict()
