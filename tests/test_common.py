@@ -220,6 +220,42 @@ def test_lazy_scoring_scores_only_matched_grasps(rng):
     assert_arrays_close([c.min_eps for c in res.common], [c.min_eps for c in eager.common])
 
 
+def test_lazy_levels_give_the_greedy_cover_over_every_configuration(rng):
+    # An ellipsoid's grasps, a moved copy, and two copies perturbed by ~1.5 % (each grasp
+    # of those is within the tolerance or not): anchors at levels 4, 3 and 2.
+    cfg = CommonConfig(mu=MU, q_min=0.02, angle_tol_deg=10.0)
+    p, n = _ellipsoid_grasps(rng, 120)
+    sets = [FeasibleSet("a", p, n)]
+    q, m, _, _ = _rigid(p, n, rng)
+    sets.append(FeasibleSet("b", q, m))
+    for name in "cd":
+        q = p * (1 + 0.015 * rng.uniform(-1, 1, size=p.shape))
+        m = n + 0.01 * rng.normal(size=n.shape)
+        m /= np.linalg.norm(m, axis=2, keepdims=True)
+        sets.append(FeasibleSet(name, q, m))
+    body = _body(0.05)
+
+    def scorer(counter):
+        def score(k, rows):
+            counter[k] += len(rows)
+            # eps is invariant to the rigid motion of b (its wrench reference moved too)
+            return epsilon_l1_of(body, sets[0].points[rows] if k == 1 else sets[k].points[rows],
+                                 sets[0].normals[rows] if k == 1 else sets[k].normals[rows],
+                                 MU, 8)
+        return score
+
+    lazy_n, full_n = [0] * 4, [0] * 4
+    lazy = find_common(sets, cfg, score=scorer(lazy_n))
+    full = find_common(sets, cfg, score=scorer(full_n), all_levels=True)
+    assert min(lazy.stats[f"anchors_level_{lv}"] for lv in (2, 3, 4)) > 0
+    assert full.stats["levels_evaluated"] == "4;3;2"
+    assert lazy.stats["levels_evaluated"] == "4"  # a common grasp decides the cover
+    assert lazy.common and [c.anchor for c in lazy.common] == [c.anchor for c in full.common]
+    assert [(c.anchor, sorted(c.covers)) for c in lazy.cover] == \
+        [(c.anchor, sorted(c.covers)) for c in full.cover]
+    assert sum(lazy_n) < sum(full_n)  # levels 3 and 2 were never scored
+
+
 def test_kabsch_recovers_a_rigid_motion(rng):
     src = rng.normal(size=(4, 3))
     rot = Rotation.random(random_state=3).as_matrix()

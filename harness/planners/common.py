@@ -60,6 +60,7 @@ from harness.core.errors import ConfigError, HarnessError
 FEATURE_DIM = 18
 EDGES = ((0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3))
 TIE_REL = 1e-9  # areas / lengths equal up to this (relative) are ties, broken by the vector
+JOIN_DIMS = 6  # the join's trees index the six log-distances (see join_sets)
 SINGLE_BLOCK = 256  # grasps scored at a time for an object that matched nothing
 DEGENERATE_REL = 1e-9  # |signed volume| below this * (longest edge)^3: a flat grasp
 
@@ -293,32 +294,69 @@ class FeasibleSet:
         return len(self.points)
 
 
-def join_sets(query: FeasibleSet, tree_feats: np.ndarray, tree, config: CommonConfig,
-              query_feats: np.ndarray | None = None,
-              rows: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """Pairs (a, b): grasp a of ``query`` and tree grasp b within the tolerances of a.
+def query_side(query: FeasibleSet, config: CommonConfig,
+               rows: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, object]:
+    """The query side of a join, built once per object and reused against every other.
 
-    tree_feats: (B, 18) canonical features of the other set; tree: a cKDTree over
-    ``tree_feats / feature_scale(config)``. rows: only these query grasps (default all).
-    Query grasps are tried in each near-tie order (:func:`near_tie_orders`); a pair is
-    listed once. Returns two (K,) int arrays sorted by (a, b).
+    Returns (grasp row (K,), features (K, 18) in each near-tie order (:func:`near_tie_orders`),
+    a cKDTree over the first ``JOIN_DIMS`` scaled features).
     """
-    scale = feature_scale(config)
+    from scipy.spatial import cKDTree
     sel = np.arange(len(query)) if rows is None else np.asarray(rows, np.int64)
-    if len(sel) == 0 or len(tree_feats) == 0:
-        return np.zeros(0, np.int64), np.zeros(0, np.int64)
     qr, qo = near_tie_orders(query.points[sel], config.distance_tol)
     fq = _features_in_order(query.points[sel][qr], query.normals[sel][qr], qo)
-    hits = tree.query_ball_point(fq / scale, r=1.0 + 1e-9, p=np.inf)
-    counts = np.fromiter((len(h) for h in hits), np.int64, len(hits))
-    if counts.sum() == 0:
-        return np.zeros(0, np.int64), np.zeros(0, np.int64)
-    qi = np.repeat(np.arange(len(fq)), counts)
-    bi = np.fromiter((j for h in hits for j in h), np.int64, int(counts.sum()))
+    tree = cKDTree(fq[:, :JOIN_DIMS] / feature_scale(config)[:JOIN_DIMS]) if len(fq) else None
+    return sel[qr], fq, tree
+
+
+def join_tree(feats: np.ndarray, config: CommonConfig):
+    """The tree side of a join: a cKDTree over the first ``JOIN_DIMS`` scaled canonical
+    features (None for an empty set)."""
+    from scipy.spatial import cKDTree
+    if len(feats) == 0:
+        return None
+    return cKDTree(feats[:, :JOIN_DIMS] / feature_scale(config)[:JOIN_DIMS])
+
+
+def join_sets(query: FeasibleSet, tree_feats: np.ndarray, tree, config: CommonConfig,
+              query_feats: np.ndarray | None = None, rows: np.ndarray | None = None,
+              side: tuple | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Pairs (a, b): grasp a of ``query`` and tree grasp b within the tolerances of a.
+
+    tree_feats: (B, 18) canonical features of the other set; tree: a cKDTree over the
+    first ``tree.m`` features scaled by ``feature_scale(config)`` (:func:`join_tree`; None
+    builds it). rows: only these query grasps (default all); side: a prebuilt
+    :func:`query_side` (then rows is ignored). Query grasps are tried in each near-tie
+    order; a pair is listed once. Returns two (K,) int arrays sorted by (a, b).
+
+    Candidates come from a dual-tree range search (``sparse_distance_matrix``, Chebyshev
+    radius 1: the tolerance box) over the six log-distances only, then the exact test on
+    all 18 features (:func:`within_tolerance`). A k-d tree prunes poorly in 18
+    dimensions: on 10^5 x 10^5 planned grasps (cylinder -> capsule) per-point queries in
+    18-D took 19.4 s, the dual-tree search 8.0 s in 18-D and 3.5 s in 6-D, with the same
+    pairs (benchmarks/common.py measures it again).
+    """
+    empty = np.zeros(0, np.int64), np.zeros(0, np.int64)
+    if len(tree_feats) == 0:
+        return empty
+    scale = feature_scale(config)
+    qsel, fq, qtree = side if side is not None else query_side(query, config, rows)
+    if len(fq) == 0:
+        return empty
+    if tree is None:
+        tree = join_tree(tree_feats, config)
+    dims = int(tree.m)
+    if qtree is None or int(qtree.m) != dims:
+        from scipy.spatial import cKDTree
+        qtree = cKDTree(fq[:, :dims] / scale[:dims])
+    m = qtree.sparse_distance_matrix(tree, 1.0 + 1e-9, p=np.inf, output_type="ndarray")
+    if len(m) == 0:
+        return empty
+    qi, bi = m["i"].astype(np.int64), m["j"].astype(np.int64)
     ok = within_tolerance(fq[qi], tree_feats[bi], config)
-    a = sel[qr[qi[ok]]]
-    b = bi[ok]
-    pair = np.unique(np.stack([a, b], axis=1), axis=0)
+    if not ok.any():
+        return empty
+    pair = np.unique(np.stack([qsel[qi[ok]], bi[ok]], axis=1), axis=0)
     return pair[:, 0], pair[:, 1]
 
 
@@ -391,24 +429,25 @@ def gripper_frame(points: np.ndarray) -> np.ndarray:
 
 def find_common(sets: Sequence[FeasibleSet], config: CommonConfig,
                 score: Callable[[int, np.ndarray], np.ndarray] | None = None,
-                progress: Callable[[str], None] | None = None) -> CommonResult:
+                progress: Callable[[str], None] | None = None,
+                all_levels: bool = False) -> CommonResult:
     """The common grasps of ``sets`` (seed 001's JoinFCGS + Classification).
 
     score(object index, rows) -> eps_l1 of those grasps, called only for grasps whose eps
     is NaN and that take part in a match (lazy: scoring every grasp of a 10^5 set costs
     minutes, the join seconds). Grasps with eps < q_min are not feasible and never match.
+    Anchors are evaluated level by level (how many objects their raw matches reach,
+    highest first) only while a level can still change the greedy cover; ``all_levels``
+    evaluates every level (the same cover; stats "configurations" then counts them all).
     Raises NoCommonGraspError when no object has a feasible grasp.
     """
     import time
-
-    from scipy.spatial import cKDTree
 
     t0 = time.perf_counter()
     say = progress or (lambda s: None)
     n_obj = len(sets)
     if n_obj < 2:
         raise ConfigError(f"objects: need at least 2 objects for a common grasp, got {n_obj}")
-    scale = feature_scale(config)
     eps = [np.array(s.eps, float) for s in sets]
     scored = [0] * n_obj
 
@@ -423,12 +462,13 @@ def find_common(sets: Sequence[FeasibleSet], config: CommonConfig,
             scored[k] += len(todo)
         return eps[k][rows] >= config.q_min
 
-    feats, orders, trees = [], [], []
+    feats, orders, trees, sides = [], [], [], []
     for s in sets:
         f, o = grasp_features(s.points, s.normals)
         feats.append(f)
         orders.append(o)
-        trees.append(cKDTree(f / scale) if len(f) else None)
+        trees.append(join_tree(f, config))
+        sides.append(query_side(s, config))  # near-tie orders: once per object
     t_feat = time.perf_counter() - t0
 
     # Pairwise joins: for every ordered pair (A, B), matches of A's grasps in B.
@@ -438,7 +478,7 @@ def find_common(sets: Sequence[FeasibleSet], config: CommonConfig,
         for b in range(n_obj):
             if a == b or trees[b] is None:
                 continue
-            ia, ib = join_sets(sets[a], feats[b], trees[b], config, query_feats=feats[a])
+            ia, ib = join_sets(sets[a], feats[b], trees[b], config, side=sides[a])
             matches[(a, b)] = (ia, ib)
             n_pairs += len(ia)
             say(f"join {sets[a].name} -> {sets[b].name}: {len(ia)} pairs")
@@ -454,46 +494,62 @@ def find_common(sets: Sequence[FeasibleSet], config: CommonConfig,
                 m[matches[(a, b)][0], b] = True
         raw.append(m)
 
-    # Lazy feasibility, most-covering anchors first: an anchor is useful only if it is
-    # feasible and its matches in each object include a feasible grasp.
+    # Lazy feasibility, level by level (an anchor's level: how many objects its raw
+    # matches reach): an anchor is useful only if it is feasible and its matches in each
+    # object include a feasible grasp. Level n (common to all) is always evaluated; lower
+    # levels only while they could still change the greedy cover (see below), so the
+    # ~10^5 anchors that match one other object are not scored when a common grasp or a
+    # cover from higher levels is already decided.
     configs: list[CommonConfiguration] = []
-    for a in range(n_obj):
-        size = raw[a].sum(axis=1)
-        cand = np.flatnonzero(size >= 2)
-        if len(cand) == 0:
-            continue
-        feasible = ensure(a, cand)
-        cand = cand[feasible]
-        for b in range(n_obj):
-            if (a, b) not in matches:
+    levels = [lv for lv in range(n_obj, 1, -1)]
+    raw_levels = {lv: int(sum(int(np.sum(r.sum(axis=1) == lv)) for r in raw))
+                  for lv in levels}
+
+    def evaluate(level: int) -> None:
+        for a in range(n_obj):
+            cand = np.flatnonzero(raw[a].sum(axis=1) == level)
+            if len(cand) == 0:
                 continue
-            ia, ib = matches[(a, b)]
-            sel = np.isin(ia, cand)
-            if sel.any():
-                ensure(b, ib[sel])
-        for row in cand:
-            mt, ep, nc = {a: int(row)}, {a: float(eps[a][row])}, {a: 1}
+            feasible = ensure(a, cand)
+            cand = cand[feasible]
             for b in range(n_obj):
                 if (a, b) not in matches:
                     continue
                 ia, ib = matches[(a, b)]
-                lo, hi = np.searchsorted(ia, [row, row + 1])
-                bs = ib[lo:hi]
-                if len(bs) == 0:
-                    continue
-                eb = eps[b][bs]
-                ok = eb >= config.q_min
-                if not ok.any():
-                    continue
-                best = int(bs[ok][np.argmax(eb[ok])])
-                mt[b], ep[b], nc[b] = best, float(eps[b][best]), int(ok.sum())
-            if len(mt) < 2:
+                sel = np.isin(ia, cand)
+                if sel.any():
+                    ensure(b, ib[sel])
+            for row in cand:
+                c = _configuration(a, int(row))
+                if c is not None:
+                    configs.append(c)
+
+    def _configuration(a: int, row: int) -> CommonConfiguration | None:
+        mt, ep, nc = {a: row}, {a: float(eps[a][row])}, {a: 1}
+        for b in range(n_obj):
+            if (a, b) not in matches:
                 continue
-            o = orders[a][row]
-            pts, nrm = sets[a].points[row][o], sets[a].normals[row][o]
-            t = gripper_frame(pts)
-            configs.append(CommonConfiguration(
-                (a, int(row)), pts @ t[:3, :3].T + t[:3, 3], nrm @ t[:3, :3].T, mt, ep, nc))
+            ia, ib = matches[(a, b)]
+            lo, hi = np.searchsorted(ia, [row, row + 1])
+            bs = ib[lo:hi]
+            if len(bs) == 0:
+                continue
+            eb = eps[b][bs]
+            ok = eb >= config.q_min
+            if not ok.any():
+                continue
+            best = int(bs[ok][np.argmax(eb[ok])])
+            mt[b], ep[b], nc[b] = best, float(eps[b][best]), int(ok.sum())
+        if len(mt) < 2:
+            return None
+        o = orders[a][row]
+        pts, nrm = sets[a].points[row][o], sets[a].normals[row][o]
+        t = gripper_frame(pts)
+        return CommonConfiguration((a, row), pts @ t[:3, :3].T + t[:3, 3], nrm @ t[:3, :3].T,
+                                   mt, ep, nc)
+
+    evaluated = [levels.pop(0)]
+    evaluate(evaluated[0])
     t_cover = time.perf_counter()
 
     everything = frozenset(range(n_obj))
@@ -527,12 +583,36 @@ def find_common(sets: Sequence[FeasibleSet], config: CommonConfig,
         raise NoCommonGraspError("no object has a feasible grasp (force closure with "
                                  f"eps_l1 >= q_min = {config.q_min}); lower --q-min or "
                                  "plan more grasps")
-    cover = greedy_cover(configs + list(best_single.values()), coverable)
+    # Greedy cover, evaluating lower levels lazily: an anchor of level L not evaluated yet
+    # gains at most min(L, objects left) and covers at most L objects in all, so it cannot
+    # beat the best evaluated pick (gain g, total c; cover_key) when that bound is < g,
+    # or == g with L < c. Otherwise level L is evaluated first: the result is the greedy
+    # cover over every configuration.
+    left = set(coverable)
+    cover: list[CommonConfiguration] = []
+    while left:
+        while levels:
+            pool = configs + list(best_single.values())
+            g, c = cover_key(max(pool, key=lambda x: cover_key(x, left)), left)[:2]
+            bound = min(levels[0], len(left))
+            if not all_levels and (bound < g or (bound == g and levels[0] < c)):
+                break
+            evaluated.append(levels.pop(0))
+            evaluate(evaluated[-1])
+        pool = configs + list(best_single.values())
+        best = max(pool, key=lambda x: cover_key(x, left))
+        new = best.covers & left
+        if not new:
+            break
+        cover.append(best)
+        left -= new
     stats = {"feasible_" + s.name: int(np.sum(eps[k] >= config.q_min)) for k, s in
              enumerate(sets)}
     stats.update({"grasps_" + s.name: len(s) for s in sets})
     stats.update({"scored_" + s.name: scored[k] for k, s in enumerate(sets)})
+    stats.update({f"anchors_level_{lv}": k for lv, k in raw_levels.items()})
     stats.update(pairs=n_pairs, configurations=len(configs), common=len(common),
+                 levels_evaluated=";".join(map(str, evaluated)),
                  time_features_s=t_feat, time_join_s=t_join,
                  time_cover_s=time.perf_counter() - t_cover,
                  time_s=time.perf_counter() - t0)
@@ -541,22 +621,28 @@ def find_common(sets: Sequence[FeasibleSet], config: CommonConfig,
                         tuple(eps))
 
 
+def cover_key(c: CommonConfiguration, left) -> tuple:
+    """The greedy cover's choice key of configuration ``c`` when ``left`` are uncovered:
+    (objects newly covered, objects covered in all, min eps over the newly covered, then
+    the lower anchor for determinism). Of two picks covering as many new objects the one
+    that grasps more objects in all is the better gripper configuration."""
+    new = c.covers & frozenset(left)
+    return (len(new), len(c.covers), min((c.eps[k] for k in new), default=-1.0),
+            -c.anchor[0], -c.anchor[1])
+
+
 def greedy_cover(configs: Sequence[CommonConfiguration],
                  universe: frozenset[int]) -> list[CommonConfiguration]:
     """Greedy minimum set cover of ``universe`` by ``configs``' coverage.
 
-    Each round takes the configuration covering the most uncovered objects, ties to the
-    higher min-eps over the objects it newly covers (then the lower anchor, for
-    determinism). Greedy is within ln(n) + 1 of the minimum (Chvatal 1979).
+    Each round takes the configuration with the largest :func:`cover_key` (most newly
+    covered objects, then most covered in all, then the higher min-eps over the newly
+    covered). Greedy is within ln(n) + 1 of the minimum (Chvatal 1979).
     """
     left = set(universe)
     out: list[CommonConfiguration] = []
     while left:
-        def gain(c: CommonConfiguration, left=frozenset(left)):
-            new = c.covers & left
-            return (len(new), min((c.eps[k] for k in new), default=-1.0),
-                    -c.anchor[0], -c.anchor[1])
-        best = max(configs, key=gain)
+        best = max(configs, key=lambda c: cover_key(c, left))
         new = best.covers & left
         if not new:
             break
