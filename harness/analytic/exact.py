@@ -100,9 +100,13 @@ def eps_exact_certified(points: np.ndarray, normals: np.ndarray, com: np.ndarray
 
 # ---- the fast path: active-set Newton on the KKT system ---------------------------------
 NEWTON_ITERS = 12  # Newton steps per start (converging ones take 4-8; see docs/metrics.md)
-KKT_TOL = 1e-12  # converged: KKT residual (wrench units ~1) and multiplier signs to this
+KKT_TOL = 1e-12  # converged: KKT residual (wrench units ~1) below this
+SIGN_TOL = 1e-9  # ... and multipliers >= -SIGN_TOL, inactive contacts <= t + SIGN_TOL: a
+# contact that touches with lam ~ 0 otherwise cycles in and out (h(u) is evaluated in
+# full, so the value stays an upper bound; the first-order loss is ~SIGN_TOL)
 SETTLE_TOL = 1e-8  # KKT residual below which the touching face may change
 SETTLE_STEPS = 6  # ... or after this many steps without reaching it
+WANDER = 1.5  # a start with max h above this times the best end so far is dropped
 MAX_STEP = 0.5  # largest step of u per Newton iteration (unit sphere): damps far starts
 KINK = 1e-9  # |B_i^T u| at or below this: the whole disk i touches (FLAT)
 INACTIVE, CURVED, FLAT = 0, 1, 2  # a contact's part in the touching face: none, one point, all
@@ -126,11 +130,15 @@ class Disks:
     def of(cls, r: np.ndarray, n_in: np.ndarray, mu: float, rho: float) -> Disks:
         """From contact points minus the reference point r (k, 3) (m), inward unit normals
         n_in (k, 3) and the torque scale rho (m). Any orthonormal tangents: h does not
-        depend on the choice."""
-        from harness.analytic.friction import tangent_frames
-        t1, t2 = tangent_frames(n_in)
-        f = np.stack([n_in, t1, t2], axis=1)  # (k, 3, 3): forces n, t1, t2
-        w = np.concatenate([f, np.cross(r[:, None], f) / rho], axis=-1)  # (k, 3, 6)
+        depend on the choice (crosses written out: numpy's cross costs 0.1 ms a call)."""
+        n = n_in / np.linalg.norm(n_in, axis=1, keepdims=True)
+        # t1: the world axis least aligned with n, made orthogonal to it
+        e = np.eye(3)[np.argmin(np.abs(n), axis=1)]
+        t1 = e - np.einsum("ij,ij->i", e, n)[:, None] * n
+        t1 /= np.linalg.norm(t1, axis=1, keepdims=True)
+        t2 = _cross(n, t1)
+        f = np.stack([n, t1, t2], axis=1)  # (k, 3, 3): forces n, t1, t2
+        w = np.concatenate([f, _cross(np.broadcast_to(r[:, None], f.shape), f) / rho], axis=-1)
         C, B = w[:, 0], np.swapaxes(w[:, 1:], 1, 2)
         k = len(C)
         Bb = np.zeros((2 * k, 6 * k))
@@ -157,6 +165,13 @@ class Disks:
         """(q, k) per-contact support values for directions u (q, 6)."""
         al = (u @ self.Bm).reshape(len(u), len(self.C), 2)
         return u @ self.C.T + self.mu * np.sqrt(np.einsum("qij,qij->qi", al, al))
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b over the last axis (3)."""
+    return np.stack([a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
+                     a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
+                     a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]], axis=-1)
 
 
 def _residual(D: Disks, u, t, nu, md, la, be, terms):
@@ -213,7 +228,8 @@ def newton_l1(D: Disks, u: np.ndarray, mode: np.ndarray, lam: np.ndarray,
     live = np.arange(q)
     i6, r0 = np.arange(6), 8 + 3 * np.arange(k)
     BT = np.swapaxes(D.B, 1, 2)  # (k, 2, 6)
-    for _ in range(NEWTON_ITERS):
+    best = np.inf
+    for step in range(NEWTON_ITERS):
         uu, tt, nn = u[live], t[live], nu[live]
         md, la, be = mode[live], lam[live], beta[live]
         terms = D.terms(uu)
@@ -226,9 +242,14 @@ def newton_l1(D: Disks, u: np.ndarray, mode: np.ndarray, lam: np.ndarray,
         outside = (md == FLAT) & (nb > mu * la * (1 + 1e-9) + KKT_TOL)
         kink = (md == CURVED) & (na <= KINK)
         res = np.abs(R).max(axis=1)
-        conv = ((res <= KKT_TOL) & (over.max(axis=1) <= KKT_TOL)
-                & (neg.min(axis=1) >= -KKT_TOL) & ~outside.any(axis=1) & ~kink.any(axis=1))
+        conv = ((res <= KKT_TOL) & (over.max(axis=1) <= SIGN_TOL)
+                & (neg.min(axis=1) >= -SIGN_TOL) & ~outside.any(axis=1) & ~kink.any(axis=1))
         ok[live[conv]] = True
+        if conv.any():
+            best = min(best, float(h[conv].max(axis=1).min()))
+        # a start whose h is far above the best end so far after a few steps is wandering
+        # (a facet far from the touching face): measured, those never converge
+        lost = (step >= 3) & (h.max(axis=1) > WANDER * best) & ~conv
         settle = ((res <= SETTLE_TOL) | (since[live] >= SETTLE_STEPS)) & ~conv
         drop = (neg.min(axis=1) < -KKT_TOL) & ((md > 0).sum(axis=1) > 1) & settle
         j = np.argmin(neg, axis=1)
@@ -250,7 +271,7 @@ def newton_l1(D: Disks, u: np.ndarray, mode: np.ndarray, lam: np.ndarray,
         changed = drop | swap.any(axis=1) | fold.any(axis=1) | add
         mode[live], lam[live], beta[live] = md, la, be
         since[live] = np.where(changed, 0, since[live] + 1)
-        keep = ~conv
+        keep = ~(conv | lost)
         live = live[keep]
         if not len(live):
             break
@@ -324,14 +345,22 @@ def is_saddle(D: Disks, u: np.ndarray, mode: np.ndarray, lam: np.ndarray, t: flo
 
 def start_contacts(start: np.ndarray, D: Disks) -> np.ndarray:
     """(n,) the contact whose disk plane each start point lies on (to 1e-9 of the scale),
-    -1 for none (then it seeds no active set)."""
+    -1 for none (then it seeds no active set). The polygons' layout (contact-major, equal
+    counts: harness.analytic.wrench) is tried first, every contact where it does not fit."""
     Q = np.linalg.qr(D.B)[0]  # (k, 6, 2) orthonormal basis of each disk's plane
+    n, k = len(start), len(D.C)
+    tol = 1e-9 * max(1.0, float(np.abs(start).max()))
+    if n % k == 0:
+        i = np.repeat(np.arange(k), n // k)
+        d = start - D.C[i]
+        res = d - np.einsum("naj,nj->na", Q[i], np.einsum("naj,na->nj", Q[i], d))
+        if (np.einsum("na,na->n", res, res) <= tol * tol).all():
+            return i
     d = start[:, None, :] - D.C[None]  # (n, k, 6)
     off = d - np.einsum("kaj,nkj->nka", Q, np.einsum("kaj,nka->nkj", Q, d))
     res = np.linalg.norm(off, axis=-1)
     i = np.argmin(res, axis=1)
-    scale = max(1.0, float(np.abs(start).max()))
-    return np.where(res[np.arange(len(start)), i] <= 1e-9 * scale, i, -1)
+    return np.where(res[np.arange(n), i] <= tol, i, -1)
 
 
 def eps_l1_newton(r: np.ndarray, n_in: np.ndarray, mu: float, rho: float, start: np.ndarray,
@@ -359,11 +388,12 @@ def eps_l1_newton(r: np.ndarray, n_in: np.ndarray, mu: float, rho: float, start:
         return None
     eq = hull.equations
     off, nrm = -eq[:, -1], eq[:, :6]
-    if not off.min() > FC_TOL:
-        return None
     D = Disks.of(np.asarray(r, float), np.asarray(n_in, float), mu, rho)
     k = len(D.C)
     upper = float(D.h(nrm).max(axis=1).min())
+    inside = off.min() > FC_TOL
+    if upper <= FC_TOL:
+        return 0.0  # a direction in which the body does not reach past the origin
     cand = np.flatnonzero(off <= upper * (1 + 1e-9))
     simp = hull.simplices[cand]
     v = start[simp]  # (q, 6, 6)
@@ -388,13 +418,16 @@ def eps_l1_newton(r: np.ndarray, n_in: np.ndarray, mu: float, rho: float, start:
     beta = np.einsum("kja,qka->qkj", np.linalg.pinv(D.B), dsum) * (mode == FLAT)[..., None]
     eps, u, md, la = newton_l1(D, nrm[cand], mode, lam, beta)
     fin = np.flatnonzero(np.isfinite(eps))
-    best = np.inf
-    # one saddle check per distinct point reached (most starts share their end), lowest first
-    _, first = np.unique(np.round(u[fin], 9), axis=0, return_index=True)
-    for j in fin[first][np.argsort(eps[fin[first]])]:
+    best, last = np.inf, np.nan
+    for j in fin[np.argsort(eps[fin])]:  # lowest first; one saddle check per distinct value
+        if abs(eps[j] - last) <= 1e-12 * last:
+            continue
+        last = eps[j]
         if not is_saddle(D, u[j], md[j], la[j], eps[j]):
             best = float(eps[j])
             break
+    if not inside:  # only a proof of "not FC" answers here; FC only with circular cones:
+        return 0.0 if best <= FC_TOL else None  # the ray argument needs the origin inside
     if not np.isfinite(best) or best > upper * (1 + 1e-12):
         return None
     return best
