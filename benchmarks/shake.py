@@ -191,7 +191,7 @@ def throughput(objs, sets, decs, runs: int) -> None:
                  f", {med['overhead_s']:.2f}x bare mj_step under the same load schedule")
         print(f"{name}: {med['tps']:.1f} trials/s per core (runs {runs_tps}; "
               f"{med['sim_tps']:.1f} simulated; {med['cpu_tps']:.1f} per CPU-second of "
-              "this process), trial-loop overhead {med['overhead']:.2f}x "
+              f"this process), trial-loop overhead {med['overhead']:.2f}x "
               f"bare mj_step with a constant wrench{sched} ({med['us']:.1f} us/step bare, "
               f"{med['steps']:.0f} steps per simulated trial, {med['trials']:.0f} trials "
               "per run)")

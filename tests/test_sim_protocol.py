@@ -86,11 +86,13 @@ def test_simple_controllers_hold_the_antipodal_box_grasp(box, controller):
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "not met (issue 9), measured: against bisection of INSTANTANEOUS steps the ramp "
-    "(0.5 grip/s) breaks 0 to +53 % above the bracket (10 planned box grasps x 12 axes: "
-    "30 of 120 within +-5 %, median ramp / bracket midpoint 1.14): a step is a shock "
-    "load that rings and slips earlier. Against steps rising at the ramp's rate "
-    "(step_rise_rate) all 120 agree (max +4.4 %): tests/test_sim_ramp.py"))
+    "not met (issue 9), measured 2026-12-14: against bisection of INSTANTANEOUS steps the "
+    "ramp (0.5 grip/s) breaks +1.5 to +76 % above the bracket midpoint (10 planned box "
+    "grasps x 12 axes, 6 halvings: 32 of 120 within +-5 %, median ramp / midpoint 1.138): "
+    "a step is a shock load that rings and slips earlier. And since step trials stop once "
+    "decided (early_exit) that bisection is cheaper than the ramp (64,550 vs 140,965 "
+    "steps). Against steps rising at the ramp's rate (step_rise_rate) all 120 agree: "
+    "tests/test_sim_ramp.py"))
 def test_ramp_break_lies_in_the_bisect_bracket(box):
     """One grasp x 12 directions: the ramp's break in [lo - 5 %, hi + 5 %] of bisection's
     bracket (instantaneous steps), from one trial per direction."""
@@ -132,10 +134,12 @@ def test_force_finger_holds_where_it_held_and_stays_below_its_limit(box):
 
 @pytest.mark.xfail(strict=True, reason=(
     "not met (issue 9), measured: +-tx at 1 x grip is beyond this grasp's friction "
-    "capacity (0.36 vs 0.62 N m) and the box drops; while it rotates away a tip's contact "
-    "force peaks at 34.3 N against the 30 N servo limit (the finger's inertia in the "
-    "impact: a servo bounds its actuator force, not the contact force). Also at HEAD "
-    "557d192..41b0bcd with noslip 0 / impratio 10 (34.29 N)."))
+    "capacity (0.36 vs 0.62 N m) and the box drops (101 deg in 50 ms); while it spins away "
+    "the tips chatter (contact made and lost every 2 ms step) and a tip's contact force "
+    "reads 34.3 N against the 30 N servo limit: the actuator force stays <= 30 N, the "
+    "rest is the tip's inertia (0.05 kg x ~600 m/s^2 decelerating at impact). Moving the "
+    "joint damping into the force-limited actuator (kv) changed nothing (34.3021 N both). "
+    "Also at 557d192..41b0bcd with noslip 0 / impratio 10 (34.29 N)."))
 def test_force_finger_resists_normal_loads_up_to_its_limit(box):
     """Stiff, force-limited fingers: a push along the grasp axis moves the box far less
     than with compliant fingers, and no tip force exceeds the per-finger limit."""

@@ -22,7 +22,11 @@ Protocol per grasp (values and reasons: docs/protocol.md):
    ramp: growing at ``ramp_rate`` grip/s until the grasp breaks; shake: a sinusoid of the
    trial's amplitude at ``shake_frequency_hz``) for the window. After each check: NaN /
    inf, MuJoCo warnings or excessive speeds => ``unstable``; a jam => ``jammed``; past
-   ``leave_factor`` x tolerance => ``dropped`` (stop early).
+   ``leave_factor`` x tolerance => ``dropped`` (stop early). A step trial under a load also
+   stops once its outcome is decided (``early_exit``: no threshold still uncrossed can be
+   reached in the rest of the window at ``early_exit_safety`` x the pose / slip rates of
+   the last two checks; validated against the full window: docs/protocol.md); its maxima
+   are then over the simulated part of the window, and ``sim_steps`` says how long it ran.
 
 ``held`` = none of the above and, over the checks, translation of the centre of mass <
 ``translation_tol_m``, rotation < ``rotation_tol_deg`` and tangential slip of every
