@@ -258,3 +258,26 @@ def test_on_surface_means_on_the_collision_surface(can, tmp_path):
     with pytest.raises(GraspSurfaceError):
         check_grasps_on_surface(obj, g1)
     check_grasps_on_collision_surface(obj, g1, parts.parts)
+
+
+def test_cli_plan_surface_collision_then_score(tmp_path, can):
+    """`harness plan --surface collision` writes surface = collision rows on the parts;
+    `harness score` accepts them (checked against the parts, not the mesh)."""
+    import pandas as pd
+
+    from harness.cli.app import main
+    obj, parts, _, _ = can
+    g, s = tmp_path / "g.csv", tmp_path / "s.csv"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        assert main(["plan", "--object", "tomato_soup_can", "--surface", "collision",
+                     "--strategy", "near_cm", "--samples", "200", "--max-iterations", "2",
+                     "--max-grasps", "4", "--time-limit", "60", "--out", str(g)]) == 0
+        assert main(["score", "--object", "tomato_soup_can", "--grasps", str(g),
+                     "--out", str(s)]) == 0
+    df = pd.read_csv(s)
+    assert len(df) == 4 and set(df["surface"]) == {"collision"}
+    pts = df[[f"p{i}_{a}" for i in range(4) for a in "xyz"]].to_numpy(float).reshape(-1, 3)
+    d, _ = union_signed_distance(pts, part_planes(parts.parts))
+    assert_finite(d)
+    assert np.abs(d).max() <= 1e-9   # %.17g round-trips the floats exactly
