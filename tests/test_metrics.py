@@ -208,16 +208,28 @@ def test_eps_linf_at_least_eps_l1(sphere, rng):
     assert (s.eps_linf <= 4 * s.eps_l1 + 1e-9).all()  # Linf set is inside 4 x the L1 set
 
 
-def test_eps_linf_matches_full_minkowski_hull(box):
-    """Independent check: qhull of all 9^4 Minkowski sums (each contact: origin or an edge)."""
-    import itertools
-    p, n = box_two_pairs()
-    s = score_grasps(p, n, box.center_mass, box.rho, 0.5)
-    w = primitive_wrenches(p, n, box.center_mass, box.rho, 0.5, 8)[0].reshape(4, 8, 6)
-    per = [np.vstack([np.zeros(6), w[i]]) for i in range(4)]
-    sums = np.array([a + b + c + d for a, b, c, d in itertools.product(*per)])
-    ref = -ConvexHull(sums).equations[:, -1].max()
-    assert_arrays_close(s.eps_linf, [ref], atol=1e-8)
+@pytest.mark.parametrize("name", ["box", "sphere", "cylinder", "l_shape"])
+def test_eps_linf_matches_full_minkowski_hull(name, rng):
+    """Independent check on 13 FC grasps per object (52 in all): qhull of all (m+1)^4
+    Minkowski sums (each contact: the origin or one of its edges) at m = 3, where that hull
+    takes ~0.07 s (at m = 8, 9^4 sums, ~4 s: tests/test_metrics_exact.py has two)."""
+    obj = load_object(name)
+    m = 3
+    p, n = random_grasps(obj, 200, rng)
+    fc = np.flatnonzero(force_closure(p, n, obj.center_mass, obj.rho, 0.5, m))[:13]
+    assert len(fc) == 13, "not enough FC grasps in the random pool"
+    p, n = p[fc], n[fc]
+    s = score_grasps(p, n, obj.center_mass, obj.rho, 0.5, m)
+    assert s.force_closure.all()
+    w = primitive_wrenches(p, n, obj.center_mass, obj.rho, 0.5, m).reshape(-1, 4, m, 6)
+    ref = []
+    for wk in w:
+        per = [np.vstack([np.zeros(6), c]) for c in wk]
+        sums = (per[0][:, None, None, None] + per[1][None, :, None, None]
+                + per[2][None, None, :, None] + per[3][None, None, None, :]).reshape(-1, 6)
+        ref.append(-ConvexHull(sums).equations[:, -1].max())
+    assert_arrays_close(s.eps_linf, ref, rtol=1e-9)
+    assert (s.eps_linf > s.eps_l1).all()  # the sums reach further: not the L1 value
 
 
 # ---- independent check of the hull: eps is the minimum of the support function -----------

@@ -148,9 +148,12 @@ class IncrementalHull:
     (``nrm . x <= off`` inside; ``+inf`` marks a removed facet). Adding a point p removes
     the facets it sees and joins p to each horizon ridge; the new normal is orthogonal to
     the ridge, so it lies in the plane of the two old facets' normals and needs no
-    solve: ``n = (n_g . (p - r)) n_f - (n_f . (p - r)) n_g``. Products are einsums, not
-    BLAS calls (multithreaded BLAS on these tiny arrays costs more than the work on a
-    loaded machine: measured 1.3x for the whole refinement).
+    solve: ``n = (n_g . (p - r)) n_f - (n_f . (p - r)) n_g``. Row-wise products of the
+    horizon's few hundred rows are einsums; the one product over all facets (``dist``) is a
+    matvec (2.7x the einsum's speed at 1.3e3 facets on the loaded 2-core machine; OpenBLAS
+    keeps matvecs of this size on one thread, unlike the final check's matmul, which stays
+    an einsum). New facets reuse the slots of the facets they replace, so the arrays stay
+    about the hull's live size.
     """
 
     def __init__(self, hull, cond: float = 1e-10):
@@ -173,7 +176,7 @@ class IncrementalHull:
         self.pts = np.zeros((max(4 * len(pts), 64), d))
         self.pts[:len(pts)] = pts
         self.np = len(pts)
-        self.c = pts[np.unique(simp)].mean(axis=0)
+        self.c = pts[hull.vertices].mean(axis=0)  # the points the facets use
         self.scale = float(np.abs(pts).max())
         self.cond = cond
         self.added = 0  # points inserted since the qhull build
@@ -196,7 +199,7 @@ class IncrementalHull:
         the coordinates' scale). Raises _HullBroken on a degenerate step."""
         d, F = self.d, self.nf
         tol = VIS_TOL * max(self.scale, float(np.abs(p).max()))
-        dist = np.einsum("ij,j->i", self.nrm[:F], p) - self.off[:F]
+        dist = self.nrm[:F] @ p - self.off[:F]
         if not dist.max() > tol:
             return False
         # facets p lies on count as seen: a new facet on a horizon ridge whose outer side
@@ -253,26 +256,29 @@ class IncrementalHull:
         ks = keys[order]
         if len(ks) % 2 or (ks[0::2] != ks[1::2]).any() or (ks[1:-1:2] == ks[2::2]).any():
             raise _HullBroken("ridge pairing")
-        # no failure past this line: commit
-        self._grow(h)
+        # no failure past this line: commit. New facets take the removed ones' slots first:
+        # the arrays stay at the live size (~1.3e3 facets for eps_linf) instead of growing
+        # with every facet ever made (~5e3), and ``dist`` above is over that many
+        nv = len(V)
+        new = np.concatenate([V[:h], F + np.arange(max(h - nv, 0))])
+        self._grow(max(h - nv, 0))
         if self.np == len(self.pts):
             self.pts = np.vstack([self.pts, np.zeros_like(self.pts)])
         self.pts[pid] = p
         self.np += 1
-        new = F + np.arange(h)
+        self.off[V] = np.inf  # before their slots are reused
         self.nbr[g, slot] = new
         a, b = order[0::2], order[1::2]
         nbr_new = np.empty((h, d), np.int64)
         nbr_new[:, d - 1] = g
         nbr_new[a // (d - 1), a % (d - 1)] = new[b // (d - 1)]
         nbr_new[b // (d - 1), b % (d - 1)] = new[a // (d - 1)]
-        self.off[V] = np.inf
-        self.simp[F:F + h, :d - 1] = R
-        self.simp[F:F + h, d - 1] = pid
-        self.nbr[F:F + h] = nbr_new
-        self.nrm[F:F + h] = n
-        self.off[F:F + h] = o
-        self.nf = F + h
+        self.simp[new, :d - 1] = R
+        self.simp[new, d - 1] = pid
+        self.nbr[new] = nbr_new
+        self.nrm[new] = n
+        self.off[new] = o
+        self.nf = F + max(h - nv, 0)
         self.added += 1
         self.scale = max(self.scale, float(np.abs(p).max()))
         return True
@@ -297,6 +303,8 @@ class IncrementalHull:
         live = np.flatnonzero(np.isfinite(self.off[:self.nf]))
         off = self.off[live]
         # one (facets x points) product serves both
+        # an einsum, not a matmul: at 1.3e3 x 46 multithreaded BLAS took 2x the einsum's time
+        # on the loaded machine (measured); matvecs (gemv) above stay single-threaded
         dist = np.einsum("fj,pj->fp", self.nrm[live], self.pts[:self.np]) - off[:, None]
         if check and not dist.max() <= CHECK_TOL * self.scale:
             raise _HullBroken(f"not convex by {dist.max():.2e}")

@@ -20,10 +20,11 @@ LINF_BATCH = 1  # facets refined per round (fewest seconds with the incremental 
 
 def minkowski_support(w: np.ndarray):
     """Support function of sum_i conv({0} u w[i]) for w (k, m, 6)."""
-    k = len(w)
+    k, m = w.shape[:2]
+    flat = np.ascontiguousarray(w.reshape(k * m, -1))
 
     def support(u):
-        vals = np.einsum("dj,kmj->dkm", u, w)  # (d, k, m)
+        vals = (u @ flat.T).reshape(len(u), k, m)  # (d, k, m); one matmul, not an einsum
         j = np.argmax(vals, axis=2)
         best = np.take_along_axis(vals, j[..., None], 2)[..., 0]
         pos = best > 0
