@@ -367,3 +367,37 @@ def test_surface_check_is_invariant_under_rigid_motion():
     d2, a2 = check_grasps_on_surface(moved, gm)
     assert_arrays_close(d2, d, atol=1e-9)
     assert_arrays_close(a2, a, atol=1e-4)
+
+
+# ---- closest points without rtree (a plain `pip install .` has no rtree) ------------------
+@pytest.mark.parametrize("name", ["box", "torus", "cup"])
+def test_triangle_index_matches_brute_force(name, rng):
+    import trimesh
+
+    from harness.geometry.objects import TriangleIndex
+    m = load_object(name).mesh
+    pts = np.r_[m.sample(60, seed=1) + rng.normal(scale=0.01, size=(60, 3)),
+                rng.uniform(m.bounds[0] - 0.05, m.bounds[1] + 0.05, size=(40, 3))]
+    cp, d, f = TriangleIndex(m).closest(pts)
+    tris = np.asarray(m.triangles)
+    brute = np.array([np.linalg.norm(trimesh.triangles.closest_point(
+        tris, np.repeat(p[None], len(tris), axis=0)) - p, axis=1).min() for p in pts])
+    assert_arrays_close(d, brute, atol=1e-12)
+    assert_arrays_close(np.linalg.norm(cp - pts, axis=1), d, atol=1e-12)
+    # the returned face really holds the closest point
+    on_face = trimesh.triangles.closest_point(tris[f], pts)
+    assert_arrays_close(on_face, cp, atol=1e-9)
+
+
+def test_surface_check_needs_no_rtree(monkeypatch):
+    import sys
+
+    from harness.core.errors import GraspSurfaceError
+    from harness.geometry.objects import check_grasps_on_surface
+    monkeypatch.setitem(sys.modules, "rtree", None)  # import rtree -> ImportError
+    o = load_object("cup")  # a fresh mesh: no cached trimesh R-tree
+    g = _grasps_from_samples(o, 200, "facets")
+    d, _ = check_grasps_on_surface(o, g)
+    assert d.max() <= 0.03
+    with pytest.raises(GraspSurfaceError, match="points inward"):
+        check_grasps_on_surface(o, type(g)(g.indices, g.points, -np.asarray(g.normals)))

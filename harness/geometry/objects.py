@@ -179,6 +179,11 @@ class ObjectModel:
         return out
 
     @functools.cached_property
+    def surface_index(self) -> TriangleIndex:
+        """Closest-point queries on ``sampling_mesh`` (built once per object)."""
+        return TriangleIndex(self.sampling_mesh)
+
+    @functools.cached_property
     def mesh_hash(self) -> str:
         """Content hash of the mesh (vertices and faces), for on-disk caches."""
         h = hashlib.sha1(np.ascontiguousarray(self.vertices).tobytes())
@@ -474,6 +479,92 @@ def _disjoint_bodies(mesh) -> int:
 
 
 # ---------------------------------------------------------------------------------------
+# closest points on a mesh (scipy only: trimesh's own query needs the optional rtree
+# package, which `pip install .` does not bring, so a fresh install crashed in
+# `harness score --grasps`)
+# ---------------------------------------------------------------------------------------
+class TriangleIndex:
+    """Exact closest-point and radius queries on a triangle mesh, with scipy k-d trees.
+
+    Triangles are grouped by circumradius about their centroid (powers of two), one
+    ``cKDTree`` of centroids per group: a triangle within distance ``d`` of a point has its
+    centroid within ``d + r_group`` of it, so a ball query per group finds every candidate
+    and the exact point-triangle distance (trimesh.triangles.closest_point) decides. The
+    grouping keeps a scan's few large fan triangles from widening every query.
+    """
+
+    def __init__(self, mesh) -> None:
+        from scipy.spatial import cKDTree
+        self.triangles = np.asarray(mesh.triangles, dtype=float)  # (F, 3, 3), metres
+        self.face_normals = np.asarray(mesh.face_normals, dtype=float)
+        cent = self.triangles.mean(axis=1)
+        rad = np.linalg.norm(self.triangles - cent[:, None, :], axis=2).max(axis=1)
+        self._tree_all = cKDTree(cent)
+        with np.errstate(divide="ignore"):
+            level = np.floor(np.log2(np.maximum(rad, 1e-300))).astype(np.int64)
+        self._groups = []
+        for lv in np.unique(level):
+            ids = np.flatnonzero(level == lv)
+            self._groups.append((ids, float(rad[ids].max()), cKDTree(cent[ids])))
+
+    def _pairs_within(self, points: np.ndarray, radius: np.ndarray):
+        """(point index, face index) pairs whose face centroid may be within radius."""
+        pi, fi = [], []
+        for ids, r, tree in self._groups:
+            hits = tree.query_ball_point(points, radius + r)
+            n = np.fromiter(map(len, hits), dtype=np.int64, count=len(points))
+            if n.sum():
+                pi.append(np.repeat(np.arange(len(points)), n))
+                fi.append(ids[np.concatenate([h for h in hits if h]).astype(np.int64)])
+        if not pi:
+            return np.zeros(0, np.int64), np.zeros(0, np.int64)
+        return np.concatenate(pi), np.concatenate(fi)
+
+    def _distances(self, points: np.ndarray, pi: np.ndarray, fi: np.ndarray):
+        import trimesh
+        cp = trimesh.triangles.closest_point(self.triangles[fi], points[pi])
+        return cp, np.linalg.norm(cp - points[pi], axis=1)
+
+    def closest(self, points) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(closest (m, 3), distance (m,), face index (m,))`` for points (m, 3), metres."""
+        pts = np.asarray(points, dtype=float).reshape(-1, 3)
+        m = len(pts)
+        if m == 0:
+            return np.zeros((0, 3)), np.zeros(0), np.zeros(0, np.int64)
+        # Upper bound: the closest of the triangles with the nearest centroids.
+        k = min(4, len(self.triangles))
+        _, near = self._tree_all.query(pts, k=k)
+        near = np.asarray(near).reshape(m, k)
+        _, d0 = self._distances(pts, np.repeat(np.arange(m), k), near.ravel())
+        ub = d0.reshape(m, k).min(axis=1)
+        pi, fi = self._pairs_within(pts, ub * (1 + 1e-9) + 1e-12)
+        pi = np.r_[np.repeat(np.arange(m), k), pi]
+        fi = np.r_[near.ravel(), fi]
+        cp, d = self._distances(pts, pi, fi)
+        order = np.lexsort((d, pi))  # by point, then distance: first of each point wins
+        first = order[np.r_[True, pi[order][1:] != pi[order][:-1]]]
+        return cp[first], d[first], fi[first]
+
+    def near(self, point, radius: float) -> np.ndarray:
+        """Indices of the faces within ``radius`` (m) of one point."""
+        p = np.asarray(point, dtype=float).reshape(1, 3)
+        pi, fi = self._pairs_within(p, np.array([radius]))
+        if len(fi) == 0:
+            return fi
+        _, d = self._distances(p, pi, fi)
+        return fi[d <= radius]
+
+
+def closest_point_on_mesh(mesh, points) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(closest (m, 3), distance (m,), face index (m,))`` of points on a trimesh mesh.
+
+    The same values as ``trimesh.proximity.closest_point`` without its rtree dependency
+    (ties between faces that share the closest edge or vertex may pick another of them).
+    """
+    return TriangleIndex(mesh).closest(points)
+
+
+# ---------------------------------------------------------------------------------------
 # grasps against the object
 # ---------------------------------------------------------------------------------------
 def check_grasps_on_surface(obj: ObjectModel, grasps, tol_rel: float = SURFACE_TOL_REL,
@@ -491,7 +582,6 @@ def check_grasps_on_surface(obj: ObjectModel, grasps, tol_rel: float = SURFACE_T
     Returns ``(distance_rel, angle_deg)``, each (G, 4): distance to the surface / rho and
     the smallest angle to a nearby face normal, degrees.
     """
-    import trimesh
     if not (np.isfinite(tol_rel) and tol_rel > 0):
         raise GraspSurfaceError(f"tol_rel must be a positive fraction of rho, got {tol_rel}")
     if not (np.isfinite(angle_tol_deg) and 0 < angle_tol_deg <= 180):
@@ -501,16 +591,16 @@ def check_grasps_on_surface(obj: ObjectModel, grasps, tol_rel: float = SURFACE_T
     nrm = np.asarray(grasps.normals, dtype=float).reshape(-1, 3)
     if g == 0:
         return np.zeros((0, 4)), np.zeros((0, 4))
-    mesh = obj.sampling_mesh
+    index = obj.surface_index
     tol = tol_rel * obj.rho
     with np.errstate(all="ignore"):
-        _, dist, tri = trimesh.proximity.closest_point(mesh, pts)
-        fn = np.asarray(mesh.face_normals, dtype=float)
+        _, dist, tri = index.closest(pts)
+        fn = index.face_normals
         ang = np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", nrm, fn[tri]), -1, 1)))
-    # Only the few contacts whose closest face disagrees look further (one small R-tree
+    # Only the few contacts whose closest face disagrees look further (one small k-d tree
     # query each; a scan's facet samples have ~1-5 % of them).
     for i in np.flatnonzero((ang > angle_tol_deg) & (dist <= tol)):
-        ang[i] = _best_nearby_angle(mesh, pts[i], nrm[i], tol, ang[i])
+        ang[i] = _best_nearby_angle(index, nrm[i], pts[i], tol, ang[i])
     dist_rel = (dist / obj.rho).reshape(g, 4)
     ang = ang.reshape(g, 4)
     bad = (dist_rel > tol_rel) | (ang > angle_tol_deg)
@@ -522,7 +612,7 @@ def check_grasps_on_surface(obj: ObjectModel, grasps, tol_rel: float = SURFACE_T
     where = f"{source}: row {r + 1} (grasp_id {gid}), contact {k}"
     if dist_rel[r, k] > tol_rel:
         d = float(dist_rel[r, k] * obj.rho)
-        _, d_mm, _ = trimesh.proximity.closest_point(mesh, pts.reshape(g, 4, 3)[r] * 1e-3)
+        _, d_mm, _ = index.closest(pts.reshape(g, 4, 3)[r] * 1e-3)
         if np.all(d_mm <= tol):
             raise GraspSurfaceError(f"{where} (columns p{k}_x..p{k}_z) is {d:.4g} m from the "
                                     f"surface of {obj.name!r}, but on it when divided by "
@@ -542,17 +632,11 @@ def check_grasps_on_surface(obj: ObjectModel, grasps, tol_rel: float = SURFACE_T
                             f"{angle_tol_deg:g} deg)")
 
 
-def _best_nearby_angle(mesh, p: np.ndarray, n: np.ndarray, tol: float,
+def _best_nearby_angle(index: TriangleIndex, n: np.ndarray, p: np.ndarray, tol: float,
                        current: float) -> float:
     """Smallest angle (deg) between ``n`` and the normal of a face within ``tol`` of ``p``."""
-    import trimesh
-    cand = np.fromiter(mesh.triangles_tree.intersection(np.r_[p - tol, p + tol]), dtype=np.int64)
-    if len(cand) == 0:
-        return current
-    tris = np.asarray(mesh.triangles)[cand]
-    cp = trimesh.triangles.closest_point(tris, np.repeat(p[None], len(cand), axis=0))
-    near = cand[np.linalg.norm(cp - p, axis=1) <= tol]
+    near = index.near(p, tol)
     if len(near) == 0:
         return current
-    cos = np.asarray(mesh.face_normals)[near] @ n
+    cos = index.face_normals[near] @ n
     return min(current, float(np.degrees(np.arccos(np.clip(cos.max(), -1, 1)))))
