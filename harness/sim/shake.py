@@ -81,9 +81,10 @@ _BAD_WARNINGS = ("mjWARN_BADQPOS", "mjWARN_BADQVEL", "mjWARN_BADQACC", "mjWARN_B
                  "mjWARN_CONTACTFULL", "mjWARN_CNSTRFULL")
 
 
-# More random directions than this per grasp is a typo, not an experiment: at the ~60 step
-# trials/s per core measured by benchmarks/shake.py (2026-12-14), 1,000 directions cost
-# ~17 s of one core per grasp and magnitude, and the 10^7 of issue 11 ~46 h.
+# More random directions than this per grasp is a typo, not an experiment: at the ~200 step
+# trials/s per core measured by benchmarks/shake.py (2026-12-14, v2.1, with the early exit,
+# capacity columns left out), 1,000 directions cost ~5 s of one core per grasp and
+# magnitude, and the 10^7 of issue 11 ~13 h.
 MAX_RANDOM_DIRECTIONS = 1000
 
 
