@@ -9,7 +9,11 @@ every object by the best rigid fit and shaken with the standard protocol.
 Also measured in the same run: the k-d-tree join against a brute-force join (every query
 vector against every tree vector, the same exact test) on a subset, median of 3 runs.
 
-    nice python benchmarks/common.py [--grasps N] [--plan-time S] [--samples N] [--quick]
+    nice python benchmarks/common.py [--grasps N] [--plan-time S] [--samples N]
+        [--strategy uniform|near_cm|medial_point] [--quick]
+
+Defaults: 300000 grasps and 15 s of planning per object (every object the same budget:
+the run of 2026-12-14 found 300000 within it on each).
 """
 
 from __future__ import annotations
@@ -24,8 +28,11 @@ import numpy as np
 OBJECTS = ("box", "cylinder", "capsule", "ellipsoid")
 
 
-def brute_vs_tree(sets, search, n: int, repeats: int = 3) -> tuple[float, float, int, int]:
-    """Median seconds of the tree join and of a brute-force join of n x n grasps."""
+def join_variants(sets, search, n: int, repeats: int = 3) -> dict[str, tuple[float, int]]:
+    """Median seconds and pairs of three joins of n x n grasps (the same exact test):
+    the search's dual-tree range search over the six log-distances (join_sets, as
+    find_common calls it), per-point ``query_ball_point`` queries of an 18-D tree (the
+    previous join) and brute force (every query vector against every tree vector)."""
     from scipy.spatial import cKDTree
 
     from harness.planners.common import (
@@ -34,46 +41,58 @@ def brute_vs_tree(sets, search, n: int, repeats: int = 3) -> tuple[float, float,
         feature_scale,
         grasp_features,
         join_sets,
+        join_tree,
         near_tie_orders,
         within_tolerance,
     )
     a = FeasibleSet("a", sets[0].points[:n], sets[0].normals[:n])
     fb, _ = grasp_features(sets[1].points[:n], sets[1].normals[:n])
-    t_tree, t_brute = [], []
-    k_tree = k_brute = 0
+    scale = feature_scale(search)
+    times: dict[str, list[float]] = {"dual tree, 6-D": [], "query_ball_point, 18-D": [],
+                                     "brute force": []}
+    pairs: dict[str, int] = {}
     for _ in range(repeats):
         t0 = time.perf_counter()
-        tree = cKDTree(fb / feature_scale(search))
-        ia, _ = join_sets(a, fb, tree, search)
-        t_tree.append(time.perf_counter() - t0)
-        k_tree = len(ia)
+        ia, _ = join_sets(a, fb, join_tree(fb, search), search)
+        times["dual tree, 6-D"].append(time.perf_counter() - t0)
+        pairs["dual tree, 6-D"] = len(ia)
         t0 = time.perf_counter()
         qr, qo = near_tie_orders(a.points, search.distance_tol)
         fq = _features_in_order(a.points[qr], a.normals[qr], qo)
-        pairs = set()
+        hits = cKDTree(fb / scale).query_ball_point(fq / scale, r=1.0 + 1e-9, p=np.inf)
+        qi = np.repeat(np.arange(len(fq)), [len(h) for h in hits])
+        bi = np.fromiter((j for h in hits for j in h), np.int64, len(qi))
+        ok = within_tolerance(fq[qi], fb[bi], search)
+        times["query_ball_point, 18-D"].append(time.perf_counter() - t0)
+        pairs["query_ball_point, 18-D"] = len(set(zip(qr[qi[ok]].tolist(), bi[ok].tolist(),
+                                                      strict=True)))
+        t0 = time.perf_counter()
+        found = set()
         for lo in range(0, len(fq), 256):
             blk = fq[lo:lo + 256]
             qi = np.repeat(np.arange(len(blk)), len(fb))
             bi = np.tile(np.arange(len(fb)), len(blk))
             ok = within_tolerance(blk[qi], fb[bi], search)
-            pairs.update(zip(qr[lo + qi[ok]].tolist(), bi[ok].tolist(), strict=True))
-        t_brute.append(time.perf_counter() - t0)
-        k_brute = len(pairs)
-    return statistics.median(t_tree), statistics.median(t_brute), k_tree, k_brute
+            found.update(zip(qr[lo + qi[ok]].tolist(), bi[ok].tolist(), strict=True))
+        times["brute force"].append(time.perf_counter() - t0)
+        pairs["brute force"] = len(found)
+    return {k: (statistics.median(v), pairs[k]) for k, v in times.items()}
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--grasps", type=int, default=100_000, help="grasps per object")
-    ap.add_argument("--plan-time", type=float, default=5.0, help="planner budget per object, s")
+    ap.add_argument("--grasps", type=int, default=300_000, help="grasps per object")
+    ap.add_argument("--plan-time", type=float, default=15.0,
+                    help="planner budget per object, s")
+    ap.add_argument("--strategy", default="uniform", help="concurrent-point strategy")
     ap.add_argument("--samples", type=int, default=800, help="surface samples per object")
     ap.add_argument("--max-members", type=int, default=32)
     ap.add_argument("--configs", type=int, default=3, help="configurations shaken")
-    ap.add_argument("--brute", type=int, default=3000, help="grasps in the brute-force check")
+    ap.add_argument("--brute", type=int, default=3000, help="grasps in the join comparison")
     ap.add_argument("--quick", action="store_true", help="small budgets (development)")
     args = ap.parse_args(argv)
     if args.quick:
-        args.grasps, args.plan_time, args.configs, args.brute = 10_000, 1.0, 1, 1000
+        args.grasps, args.plan_time, args.configs, args.brute = 10_000, 1.0, 1, 500
 
     from harness.experiment.common import CommonTaskConfig, feasible_sets, run_common
     from harness.geometry.objects import load_object
@@ -82,7 +101,7 @@ def main(argv=None) -> int:
 
     mu = 0.6
     search = CommonConfig(mu=mu, q_min=0.1, distance_tol=0.05)
-    plan = PlanConfig(strategy="uniform", mu=mu, samples=args.samples,
+    plan = PlanConfig(strategy=args.strategy, mu=mu, samples=args.samples,
                       time_limit_s=args.plan_time, max_members=args.max_members)
     task = CommonTaskConfig(grasps_per_object=args.grasps, validate_configs=args.configs)
     objects = [load_object(n) for n in OBJECTS]
@@ -90,7 +109,8 @@ def main(argv=None) -> int:
           + "; ".join(f"{o.name} {np.round(o.extents, 3).tolist()}" for o in objects))
     print(f"4 fingers, {args.samples} surface samples, mu {mu}, Q0 {search.q_min}, "
           f"distances +-{100 * search.distance_tol:g} %, angles "
-          f"{np.degrees(search.angle_tol_rad):.1f} deg, {args.grasps} grasps per object")
+          f"{np.degrees(search.angle_tol_rad):.1f} deg, {args.grasps} grasps per object "
+          f"({args.strategy}, {args.plan_time:g} s each, {args.max_members} members per point)")
     t0 = time.perf_counter()
     sets, _, plan_times = feasible_sets(objects, plan, task)
     t_plan = time.perf_counter() - t0
@@ -104,8 +124,12 @@ def main(argv=None) -> int:
         n = o.name
         print(f"  {n:10s} {st['grasps_' + n]:7d} / {st['scored_' + n]:6d} / "
               f"{st['feasible_' + n]:6d}   plan {plan_times[n]:.1f} s")
-    print(f"join pairs {st['pairs']}, configurations on >= 2 objects {st['configurations']}, "
-          f"common to all four: {st['common']}")
+    levels = ", ".join(f"{lv} objects {st.get(f'anchors_level_{lv}', 0)}"
+                       for lv in range(len(objects), 1, -1))
+    print(f"join pairs {st['pairs']}; anchors whose tolerance matches reach: {levels}")
+    print(f"levels evaluated (scored lazily) {st['levels_evaluated']}; configurations with "
+          f"feasible matches on >= 2 objects {st['configurations']}; common to all four: "
+          f"{st['common']}")
     if r.common:
         print(f"best common configuration: min eps over the objects {r.common[0].min_eps:.3f}")
     else:
@@ -114,7 +138,8 @@ def main(argv=None) -> int:
                           for c in r.cover))
     tm = outcome.timings
     print(f"time: plan {t_plan:.1f} s, search {tm['search_s']:.1f} s (features "
-          f"{st['time_features_s']:.1f}, join {st['time_join_s']:.1f}), pose+best "
+          f"{st['time_features_s']:.1f}, join {st['time_join_s']:.1f}, scoring and cover "
+          f"{st['time_s'] - st['time_join_s'] - st['time_features_s']:.1f}), pose+best "
           f"{tm['pose_s']:.1f} s, shake {tm.get('shake_s', 0):.1f} s; total {total:.1f} s "
           f"(target < 600 s; seed 001: ~32 h for 3 fingers and ~250 points)")
     df = outcome.common
@@ -134,10 +159,12 @@ def main(argv=None) -> int:
         held = (f"{int(row['trials_held'])}/{int(row['trials'])}"
                 if row["trials"] == row["trials"] else "-")
         print(f"  {row['object']:10s} {row['eps']:.3f} / {held}")
-    t_tree, t_brute, k_tree, k_brute = brute_vs_tree([sets[1], sets[2]], search, args.brute)
+    res = join_variants([sets[1], sets[2]], search, args.brute)
+    base = res["dual tree, 6-D"][0]
     print(f"\njoin of {args.brute} x {args.brute} grasps ({OBJECTS[1]} -> {OBJECTS[2]}), "
-          f"median of 3: k-d tree {t_tree:.3f} s ({k_tree} pairs), brute force "
-          f"{t_brute:.3f} s ({k_brute} pairs): {t_brute / t_tree:.1f}x")
+          "median of 3 (time, pairs, time / dual tree):")
+    for k, (t, n) in res.items():
+        print(f"  {k:24s} {t:8.3f} s  {n:6d} pairs  {t / base:6.1f}x")
     return 0
 
 

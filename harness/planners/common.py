@@ -31,19 +31,22 @@ tries every order whose face and edge are within the tolerance of the largest
 (:func:`near_tie_orders`).
 
 **Join**: the tree side is one vector per grasp; the query side its near-tie orders;
-coordinates are normalised so that the tolerance box is the unit box, and
-``cKDTree.query_ball_point(p=inf, r=1)`` (a Chebyshev ball = the hyper-rectangle)
-returns the candidates; the exact test then checks ``|d_b - d_a| <= t d_a`` per
-distance (the box in log space is slightly wider on one side) and every angle within
-``angle_tol``. Default angle tolerance: the friction cone's half-angle ``atan(mu)``
-(seed 001: "the normals at the contact points will be inside a friction cone").
+coordinates are normalised so that the tolerance box is the unit box, and a dual-tree
+range search (``cKDTree.sparse_distance_matrix(p=inf, r=1)``: a Chebyshev ball = the
+hyper-rectangle) over the six log-distances returns the candidates (a k-d tree prunes
+poorly in 18 dimensions; see :func:`join_sets`); the exact test then checks
+``|d_b - d_a| <= t d_a`` per distance (the box in log space is slightly wider on one
+side) and every angle within ``angle_tol``. Default angle tolerance: the friction cone's
+half-angle ``atan(mu)`` (seed 001: "the normals at the contact points will be inside a
+friction cone").
 
 **Cover**: a configuration is a feasible grasp of one object (the anchor) expressed in
 its canonical frame; it covers every object that has a feasible grasp within the
 tolerances of it. One configuration covering every object is a common grasp; otherwise
 greedy minimum set cover (ln-n approximation; exact for up to two picks). Configurations
 are ranked by the minimum epsilon over the objects they cover (each object's best
-matched grasp).
+matched grasp). Anchors are scored level by level (how many objects their matches
+reach), lower levels only while they can change the greedy cover (:func:`find_common`).
 """
 
 from __future__ import annotations
