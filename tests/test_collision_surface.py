@@ -165,14 +165,6 @@ def test_box_collision_samples_distributed_as_mesh_samples(box_parts):
     assert_arrays_close(nn[0], nn[1], rtol=0.05)
 
 
-def test_part_planes_are_the_scenes(box_parts):
-    from harness.sim import shake
-    _, parts = box_parts
-    for mine, sims in zip(part_planes(parts.parts), shake.part_planes(parts.parts),
-                          strict=True):
-        assert np.array_equal(mine, sims)
-
-
 def test_refusals():
     with pytest.raises(MeshError, match="facets.*valid: even, random"):
         collision_surface_samples(OVERLAP, 10, "facets")

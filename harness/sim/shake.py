@@ -48,6 +48,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from harness.core.errors import ConfigError
+from harness.geometry.collision import part_planes, union_signed_distance
 from harness.sim.controllers import CONTROLLERS, commanded_grip, model_grip
 from harness.sim.scene import FINGERS, GRAVITY_MPS2, SceneConfig, _choice, _integer, _real
 
@@ -297,26 +298,8 @@ def scaled_wrench(direction: np.ndarray, magnitude: float, grip_force_n: float,
 
 
 # ---- contact geometry agreement ----------------------------------------------------------
-def part_planes(parts) -> list[np.ndarray]:
-    """Facet planes (F, 4) of each convex part: rows (unit outward normal, offset)."""
-    from scipy.spatial import ConvexHull
-    return [ConvexHull(np.asarray(v, float)).equations for v, _ in parts]
-
-
-def _union_sdf(points, planes) -> tuple[np.ndarray, np.ndarray]:
-    """Signed distance (N,) of points to the union of convex parts (min over parts of the
-    largest facet-plane distance) and the outward normal (N, 3) of the attaining facet."""
-    p = np.asarray(points, float)
-    best = np.full(len(p), np.inf)
-    nrm = np.zeros((len(p), 3))
-    for eq in planes:
-        s = p @ eq[:, :3].T + eq[:, 3]
-        k = np.argmax(s, axis=1)
-        sk = s[np.arange(len(p)), k]
-        better = sk < best
-        nrm[better] = eq[k[better], :3]
-        best = np.where(better, sk, best)
-    return best, nrm
+# part_planes / union_signed_distance: harness.geometry.collision (one implementation,
+# shared with the planner's collision-surface sampler)
 
 
 def project_to_parts(points, planes, iterations: int = 4) -> tuple[np.ndarray, np.ndarray]:
@@ -331,7 +314,7 @@ def project_to_parts(points, planes, iterations: int = 4) -> tuple[np.ndarray, n
     q = np.array(points, dtype=float, copy=True)
     nrm = np.zeros_like(q)
     for _ in range(int(iterations)):
-        d, nrm = _union_sdf(q, planes)
+        d, nrm = union_signed_distance(q, planes)
         q = q - d[:, None] * nrm
     return q, nrm
 
