@@ -401,3 +401,91 @@ def test_surface_check_needs_no_rtree(monkeypatch):
     assert d.max() <= 0.03
     with pytest.raises(GraspSurfaceError, match="points inward"):
         check_grasps_on_surface(o, type(g)(g.indices, g.points, -np.asarray(g.normals)))
+
+
+# ---- user meshes: CAD slivers, holes, overlapping pieces, sheets, units -------------------
+def _box_with_sliver():
+    """The box with one edge split by a T-junction closed by a zero-area triangle (what
+    CAD STL exports have: robosuite's milk.stl has 7): still watertight."""
+    box = load_object("box").mesh
+    v, f = np.asarray(box.vertices), [list(t) for t in np.asarray(box.faces)]
+    a, b, c = f[0]
+    m = len(v)
+    v = np.r_[v, [(v[a] + v[b]) / 2]]
+    f[0:1] = [[a, m, c], [m, b, c], [b, m, a]]  # the last one has zero area
+    return v, np.array(f)
+
+
+def test_zero_area_sliver_keeps_the_exact_mass():
+    import trimesh
+    v, f = _box_with_sliver()
+    assert trimesh.Trimesh(v, f, process=False).is_watertight
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no "not watertight" warning
+        o = mesh_from_arrays("slivered", v, f)
+    assert not o.hull_mass_properties
+    assert o.mass == pytest.approx(0.12, rel=1e-9)
+    assert_arrays_close(o.center_mass, np.zeros(3), atol=1e-12)
+
+
+def test_filled_holes_are_said():
+    from harness.core.errors import MeshWarning
+    box = load_object("box").mesh
+    with pytest.warns(MeshWarning, match="had holes: 1 triangles added"):
+        mesh_from_arrays("holey", box.vertices, box.faces[1:])
+
+
+def test_interpenetrating_pieces_are_warned_and_nested_shells_are_not():
+    import trimesh
+
+    from harness.core.errors import MeshWarning
+    a = trimesh.creation.box(extents=(0.04, 0.04, 0.04))
+    b = a.copy()
+    b.apply_translation((0.02, 0, 0))  # overlaps a by half: the union is 0.06 x 0.04 x 0.04
+    both = trimesh.util.concatenate([a, b])
+    with pytest.warns(MeshWarning, match="1 pair.*interpenetrating"):
+        o = mesh_from_arrays("overlap", both.vertices, both.faces)
+    assert o.volume == pytest.approx(2 * 0.04**3)  # what the warning says: overlap twice
+    outer = trimesh.creation.icosphere(3, radius=0.05)
+    inner = trimesh.creation.icosphere(3, radius=0.045)
+    inner.invert()
+    ball = trimesh.util.concatenate([outer, inner])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        hollow = mesh_from_arrays("hollow", ball.vertices, ball.faces)
+    assert hollow.volume == pytest.approx(outer.volume - abs(inner.volume), rel=1e-9)
+
+
+@pytest.mark.parametrize("thickness", [1e-10, 1e-6])
+def test_sheet_is_refused(thickness):
+    import trimesh
+
+    from harness.core.errors import FlatMeshError
+    s = trimesh.creation.box(extents=(0.1, 0.1, thickness))
+    with pytest.raises(FlatMeshError, match="sheet|zero volume"):
+        mesh_from_arrays("sheet", s.vertices, s.faces)
+    paper = trimesh.creation.box(extents=(0.3, 0.2, 1e-4))  # 3e-4 of its size: kept
+    assert mesh_from_arrays("paper", paper.vertices, paper.faces).volume > 0
+
+
+def test_sizes_outside_the_hand_warn_with_the_scale_hint():
+    from harness.core.errors import MeshWarning
+    with pytest.warns(MeshWarning, match=r"0.0001 m across.*drop the scale"):
+        load_object("box", scale=1e-3)
+    with pytest.warns(MeshWarning, match=r"1 m across.*--scale 0.001"):
+        load_object("box", scale=10.0)
+
+
+def test_objects_command_describes_a_mesh_file(tmp_path, capsys):
+    import trimesh
+
+    from harness.cli.app import main
+    m = trimesh.creation.box(extents=(0.08, 0.05, 0.04))
+    m.apply_translation((0.01, 0.02, -0.005))
+    m.export(tmp_path / "user.stl")
+    assert main(["objects", str(tmp_path / "user.stl"), "box", "--density", "1000"]) == 0
+    out = capsys.readouterr().out
+    assert "(0.01, 0.02, -0.005)" in out  # centre of mass, m
+    rows = {line.split()[0]: line.split()[1:] for line in out.splitlines()[1:]}
+    assert [float(x) for x in rows["mass_kg"]] == pytest.approx([0.16, 0.24])  # 1000 kg/m^3
+    assert "mesh (watertight)" in out

@@ -46,6 +46,15 @@ BODY_GAP_REL = 1e-3
 # About 2 x those: an inward normal is 180 deg off, a millimetre file ~1000 rho away.
 SURFACE_TOL_REL = 0.03
 NORMAL_TOL_DEG = 30.0
+# A solid's mean thickness 2 V / A (a sheet of thickness t: exactly t) below this fraction
+# of its largest extent is a sheet, not a graspable solid. Measured: the thinnest shipped
+# object is the cup (4 mm walls), 5.3e-2; a sheet of paper (0.1 mm in 0.3 m) is 3e-4. The
+# old test (volume below 1e-9 of the bounding cube) let a 1e-10 m thick box through.
+MIN_THICKNESS_REL = 1e-4
+# Hand-held sizes: outside them a mesh is loaded with a warning naming --scale (the
+# largest shipped model is 0.21 m, the smallest 0.045 m; pybullet_data's duck.obj is
+# 1.65 units across because its URDF scales it).
+HAND_SIZE_M = (0.01, 0.5)
 
 
 @dataclass(frozen=True, eq=False)
@@ -95,6 +104,7 @@ class ObjectModel:
     source: str = ""
     warnings: tuple[str, ...] = ()
     _mass_mesh: object = field(default=None, repr=False)
+    _hull_mass: bool = field(default=False, repr=False)  # _mass_mesh is the convex hull
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.density) and self.density > 0):
@@ -106,7 +116,7 @@ class ObjectModel:
     @property
     def hull_mass_properties(self) -> bool:
         """True when mass properties come from the convex hull (mesh not watertight)."""
-        return self._mass_mesh is not self.mesh
+        return self._hull_mass
 
     @functools.cached_property
     def volume(self) -> float:
@@ -212,7 +222,7 @@ class ObjectModel:
         if float(density) == self.density:
             return self
         return ObjectModel(self.name, self.mesh, float(density), self.source, self.warnings,
-                           self._mass_mesh)
+                           self._mass_mesh, self._hull_mass)
 
     def describe(self) -> dict[str, object]:
         """One row for `harness objects`."""
@@ -414,15 +424,31 @@ def _validated(name: str, mesh, scale: float, density: float, source: str,
     with np.errstate(all="ignore"), _warnings.catch_warnings():
         _warnings.simplefilter("ignore", RuntimeWarning)
         mesh.merge_vertices()
-        mesh.update_faces(mesh.nondegenerate_faces())
         mesh.update_faces(mesh.unique_faces())
+        # Zero-area faces add nothing to the volume integrals, but a CAD export's slivers
+        # (robosuite's milk.stl has 7) close the surface: dropping them opened a watertight
+        # mesh, and its mass came from the convex hull (5 % heavy, centre of mass 3.5 mm
+        # off). The closed copy keeps them for the mass properties only.
+        closed = mesh.copy() if mesh.is_watertight else None
+        mesh.update_faces(mesh.nondegenerate_faces())
         mesh.remove_unreferenced_vertices()
         if len(mesh.faces) < 4:
             raise flat
         trimesh.repair.fix_winding(mesh)
         trimesh.repair.fix_inversion(mesh)
+        n_faces = len(mesh.faces)
         trimesh.repair.fill_holes(mesh)
+        if len(mesh.faces) > n_faces:
+            warnings.append(f"mesh {name!r} had holes: {len(mesh.faces) - n_faces} "
+                            "triangles added to close them (check the mass below, or "
+                            "close the holes in the file)")
         bodies = _disjoint_bodies(mesh)
+        overlaps = _interpenetrating_pairs(mesh)
+        if overlaps:
+            warnings.append(f"mesh {name!r} has {overlaps} pair(s) of interpenetrating "
+                            "closed components (e.g. convex pieces): the volume integrals "
+                            "count their overlap twice, so mass and centre of mass are off; "
+                            "merge them into one surface (a boolean union) for exact values")
         if bodies > 1:
             what = (f"mesh {name!r} has {bodies} disjoint bodies (parts whose bounding boxes "
                     f"are apart)")
@@ -431,10 +457,15 @@ def _validated(name: str, mesh, scale: float, density: float, source: str,
                                      "(e.g. trimesh's mesh.split()) or pass "
                                      "allow_multibody=True to load_object")
             warnings.append(f"{what}: treated as one rigid object (allow_multibody=True)")
-        mass_mesh = mesh
-        if not mesh.is_watertight:
+        mass_mesh, hull_mass = mesh, False
+        if not mesh.is_watertight and closed is not None:
+            trimesh.repair.fix_winding(closed)
+            if closed.volume < 0:
+                closed.invert()
+            mass_mesh = closed
+        elif not mesh.is_watertight:
             try:
-                mass_mesh = mesh.convex_hull
+                mass_mesh, hull_mass = mesh.convex_hull, True
             except Exception:  # qhull refuses flat point sets
                 raise flat from None
             warnings.append(f"mesh {name!r} is not watertight after repair: mass properties "
@@ -442,9 +473,24 @@ def _validated(name: str, mesh, scale: float, density: float, source: str,
         elif mesh.volume < 0:
             mesh.invert()
         vol = float(mass_mesh.volume)
-        # Relative to the bounding cube: a sheet or a sliver has (almost) no volume.
-        if not np.isfinite(vol) or vol <= 1e-9 * float(np.max(ext)) ** 3:
+        area = float(mass_mesh.area)
+        thickness = 2.0 * vol / area if area > 0 else 0.0
+        if not np.isfinite(vol) or vol <= 0 or not np.isfinite(thickness) \
+                or thickness < MIN_THICKNESS_REL * float(np.max(ext)):
+            if np.isfinite(vol) and vol > 0:
+                raise FlatMeshError(f"mesh {name!r} is a sheet, not a solid: mean thickness "
+                                    f"2V/A = {thickness:.3g} m for {np.max(ext):.3g} m across "
+                                    f"(< {MIN_THICKNESS_REL:g} of its size); a grasp needs a "
+                                    "solid object (give the sheet a thickness)")
             raise flat
+    size = float(np.max(ext))
+    if not HAND_SIZE_M[0] <= size <= HAND_SIZE_M[1]:
+        hint = ("if the file is already in metres, drop the scale" if scale < 1.0 else
+                "for a file in millimetres use scale=0.001 (--scale 0.001)"
+                if size > HAND_SIZE_M[1] else "check the file's units and the scale")
+        warnings.append(f"mesh {name!r} is {size:.4g} m across, outside hand-held sizes "
+                        f"({HAND_SIZE_M[0]:g}-{HAND_SIZE_M[1]:g} m): mass "
+                        f"{vol * float(density):.4g} kg at {float(density):g} kg/m^3; {hint}")
     if len(mesh.faces) > MAX_SAMPLING_FACES:
         warnings.append(f"mesh {name!r} has {len(mesh.faces)} faces (> {MAX_SAMPLING_FACES}):"
                         f" surface samples and contact checks use a copy simplified to "
@@ -453,7 +499,8 @@ def _validated(name: str, mesh, scale: float, density: float, source: str,
     for w in warnings:  # through the warnings module, so the CLI and the sweep log show it
         _warnings.warn(w, MeshWarning, stacklevel=3)
     return ObjectModel(name=name, mesh=mesh, density=float(density), source=source,
-                       warnings=tuple(warnings), _mass_mesh=mass_mesh)
+                       warnings=tuple(warnings), _mass_mesh=mass_mesh,
+                       _hull_mass=hull_mass)
 
 
 def _disjoint_bodies(mesh) -> int:
@@ -476,6 +523,56 @@ def _disjoint_bodies(mesh) -> int:
                    & (lo[None, :, :] <= hi[:, None, :] + gap), axis=2)
     from scipy.sparse.csgraph import connected_components
     return int(connected_components(touch, directed=False)[0])
+
+
+def _interpenetrating_pairs(mesh, max_work: int = 20_000_000) -> int:
+    """Pairs of closed, positively oriented components with a point inside the other.
+
+    Nested shells (a hollow ball's inward-facing inner surface) have negative volume and
+    are left out: they subtract correctly. Inside means a generalized winding number above
+    1/2 (van Oosterom and Strackee's solid angle per triangle). Bounded: at most
+    ``max_work`` point-triangle terms, with vertices subsampled per pair.
+    """
+    if mesh.body_count <= 1:
+        return 0
+    parts = [p for p in mesh.split(only_watertight=False)
+             if p.is_watertight and p.volume > 0]
+    if len(parts) < 2:
+        return 0
+    lo = np.array([p.bounds[0] for p in parts])
+    hi = np.array([p.bounds[1] for p in parts])
+    pairs = [(i, j) for i in range(len(parts)) for j in range(len(parts)) if i != j
+             and np.all(lo[i] < hi[j]) and np.all(lo[j] < hi[i])]
+    if not pairs:
+        return 0
+    budget = max_work // len(pairs)
+    found = set()
+    for i, j in pairs:
+        if (min(i, j), max(i, j)) in found:
+            continue
+        tris = np.asarray(parts[j].triangles, dtype=float)
+        # Vertices and triangle centroids: two boxes that overlap by half have every
+        # vertex on the other's boundary, but face centres inside it.
+        v = np.r_[np.asarray(parts[i].vertices, dtype=float),
+                  np.asarray(parts[i].triangles_center, dtype=float)]
+        v = v[np.all((v > lo[j]) & (v < hi[j]), axis=1)]  # only those in j's box can be in j
+        k = max(1, budget // max(len(tris), 1))
+        if len(v) == 0:
+            continue
+        v = v[:: max(1, int(np.ceil(len(v) / k)))]
+        if np.any(_winding_numbers(v, tris) > 0.75):  # on the boundary: 0.5
+            found.add((min(i, j), max(i, j)))
+    return len(found)
+
+
+def _winding_numbers(points: np.ndarray, triangles: np.ndarray) -> np.ndarray:
+    """Generalized winding number of each point (m,) w.r.t. triangles (F, 3, 3)."""
+    a, b, c = (triangles[None, :, k, :] - points[:, None, :] for k in range(3))
+    la, lb, lc = (np.linalg.norm(x, axis=2) for x in (a, b, c))
+    det = np.einsum("pfi,pfi->pf", a, np.cross(b, c))
+    den = (la * lb * lc + np.einsum("pfi,pfi->pf", a, b) * lc
+           + np.einsum("pfi,pfi->pf", b, c) * la + np.einsum("pfi,pfi->pf", c, a) * lb)
+    return np.arctan2(det, den).sum(axis=1) / (2 * np.pi)
 
 
 # ---------------------------------------------------------------------------------------
