@@ -11,6 +11,7 @@ import pytest
 from scipy.spatial import ConvexHull
 from scipy.spatial.transform import Rotation
 
+from harness.analytic import exact
 from harness.analytic.hull import IncrementalHull, inradius, inradius_rebuild, qhull
 from harness.analytic.metrics import ScoreConfig, force_closure, score_grasps
 from harness.analytic.wrench import primitive_wrenches
@@ -182,6 +183,145 @@ def test_exact_linf_between_l1_exact_and_linear_linf(box, rng):
     assert_finite(s.eps_linf_exact)
     assert (s.eps_linf_exact >= s.eps_linf * (1 - 1e-7)).all()  # inscribed inside circular
     assert (s.eps_linf_exact >= s.eps_l1_exact * (1 - 1e-7)).all()
+
+
+def newton_vs_certified(p, n, obj, mu=0.5):
+    """(Newton values, None where it does not answer; certified cutting-plane values) of FC
+    grasps p, n (G, 4, 3) on obj."""
+    w = primitive_wrenches(p, n, obj.center_mass, obj.rho, mu, 8)
+    fast, cert = [], []
+    for k in range(len(p)):
+        hull = qhull(w[k])
+        fast.append(exact.eps_l1_newton(p[k] - obj.center_mass, -n[k], mu, obj.rho, w[k], hull))
+        cert.append(exact.eps_exact_certified(p[k], n[k], obj.center_mass, obj.rho, mu, w[k],
+                                              "l1", hull))
+    return fast, np.array(cert)
+
+
+def assert_newton_exact(fast, cert, min_answered):
+    """Every Newton answer is h at a unit direction, so >= eps >= the certified lower bound
+    (within EXACT_TOL of eps): equal to 1e-6 relative means it found the minimum."""
+    got = np.array([np.nan if f is None else f for f in fast])
+    yes = np.isfinite(got)
+    assert yes.mean() >= min_answered, f"Newton answered only {yes.sum()} of {len(got)}"
+    assert (got[yes] >= cert[yes] * (1 - 1e-12)).all()
+    assert_arrays_close(got[yes], cert[yes], rtol=1e-6)
+
+
+def test_newton_equals_certified_exact_on_random_grasps(rng):
+    """Random FC grasps over four objects (planar, curved, ring, apex): the fast path's value
+    is the certified one (measured: 362 of 362 benchmark FC grasps to 7e-8, 1 unanswered)."""
+    fast, cert = [], []
+    for name in ("box", "cylinder", "torus", "cone"):
+        obj = load_object(name)
+        p, n = random_grasps(obj, 300, rng)
+        fc = np.flatnonzero(force_closure(p, n, obj.center_mass, obj.rho, 0.5, 8))[:12]
+        assert len(fc) == 12, name
+        f, c = newton_vs_certified(p[fc], n[fc], obj)
+        fast += f
+        cert.append(c)
+    assert_newton_exact(fast, np.concatenate(cert), 0.9)
+
+
+@pytest.fixture(scope="module")
+def planner_grasps():
+    """FC grasps of three planners on three objects (a few of each: ~2 s of planning)."""
+    from harness.planners import PlanConfig, plan_grasps
+    out = []
+    for name, strategy in (("box", "near_cm"), ("torus", "medial_point"),
+                           ("l_shape", "uniform"), ("cup", "random4sp")):
+        obj = load_object(name)
+        cfg = PlanConfig(strategy=strategy, mu=0.5, time_limit_s=2.0, max_iterations=30,
+                         max_members=4)
+        gs = plan_grasps(obj, obj.surface_samples(400, "facets"), cfg,
+                         np.random.default_rng(3))
+        fc = force_closure(gs.points, gs.normals, obj.center_mass, obj.rho, 0.5, 8)
+        k = np.flatnonzero(fc)[:8]
+        out.append((obj, gs.points[k], gs.normals[k]))
+    return out
+
+
+def test_newton_equals_certified_exact_on_planner_grasps(planner_grasps):
+    """Concurrent and Random4SP grasps (structured: near-symmetric, shared contacts)."""
+    fast, cert = [], []
+    for obj, p, n in planner_grasps:
+        f, c = newton_vs_certified(p, n, obj)
+        fast += f
+        cert.append(c)
+    assert len(fast) >= 20
+    assert_newton_exact(fast, np.concatenate(cert), 0.9)
+
+
+def box_grasp(points, faces):
+    """Contacts on the box's faces: points (4, 3) and the face axis of each ("x", "y", "z")."""
+    p = np.array(points, float)
+    n = np.zeros((4, 3))
+    for i, f in enumerate(faces):
+        j = "xyz".index(f)
+        n[i, j] = np.sign(p[i, j])
+    return p, n
+
+
+def test_exact_on_near_degenerate_grasps(box, rng):
+    """Coplanar contacts off-centre, two antipodal pairs, and the FC grasps of smallest eps
+    in a random pool: eps_exact_one equals the certified value, and where Newton answers
+    it is exact."""
+    a, b, c = 0.05, 0.03, 0.02  # the box's half extents (m), centred on its mass centre
+    assert_arrays_close(box.center_mass, [0, 0, 0], atol=1e-12)
+    made = [box_grasp([(a, 0.01, 0.005), (-a, -0.02, 0.005), (0.015, b, 0.005),
+                       (-0.01, -b, 0.005)], "xxyy"),
+            box_grasp([(a, 0.01, 0.0), (-a, 0.01, 0.0), (0.0, 0.0, c), (0.0, 0.0, -c)], "xxzz")]
+    p, n = random_grasps(box, 3000, rng)
+    eps = score_grasps(p, n, box.center_mass, box.rho).eps_l1
+    low = np.flatnonzero(eps > 0)[np.argsort(eps[eps > 0])[:4]]
+    p = np.concatenate([np.array([x[0] for x in made]), p[low]])
+    n = np.concatenate([np.array([x[1] for x in made]), n[low]])
+    assert force_closure(p, n, box.center_mass, box.rho, 0.5, 8).all()
+    assert eps[low].max() < 0.01  # the pool's marginal end
+    fast, cert = newton_vs_certified(p, n, box)
+    w = primitive_wrenches(p, n, box.center_mass, box.rho, 0.5, 8)
+    one = [exact.eps_exact_one(p[k], n[k], box.center_mass, box.rho, 0.5, w[k])
+           for k in range(len(p))]
+    assert_arrays_close(one, cert, rtol=1e-6)
+    assert_newton_exact(fast, cert, 0.5)
+
+
+def test_exact_where_whole_friction_disks_touch(box, rng):
+    """Contacts at four face centres in one plane (r_i parallel to n_i): the nearest face
+    holds whole disks, the kink of h_i (FLAT). Newton answers; its value lies in the
+    32-gon bracket and no direction within 1e-3 rad of its own is lower (a local minimum,
+    to rounding). (The cutting planes need ~150 s here and stop at a gap of 3.5e-6:
+    measured.)"""
+    a, b = 0.05, 0.03
+    p, n = box_grasp([(a, 0, 0), (-a, 0, 0), (0, b, 0), (0, -b, 0)], "xxyy")
+    w = primitive_wrenches(p[None], n[None], box.center_mass, box.rho, 0.5, 8)[0]
+    D = exact.Disks.of(p - box.center_mass, -n, 0.5, box.rho)
+    hull = qhull(w)
+    e = exact.eps_l1_newton(p - box.center_mass, -n, 0.5, box.rho, w, hull)
+    assert e is not None
+    lo = polygon_eps(p[None], n[None], box, 32)[0]
+    hi = polygon_eps(p[None], n[None], box, 32, circumscribed=True)[0]
+    assert lo <= e <= hi
+    # the direction it ends at: Newton's from the facets again
+    u = hull.equations[:, :6]
+    vals = D.h(u).max(axis=1)
+    assert vals.min() >= e * (1 - 1e-12)  # no facet normal below it
+    best = None
+    for x in u[np.argsort(vals)[:20]]:
+        got, uu, _, _, _ = exact.newton_l1(D, x[None], np.ones((1, 4), int),
+                                        np.full((1, 4), 0.25), np.zeros((1, 4, 2)))
+        if np.isfinite(got[0]) and abs(got[0] - e) <= 1e-12 * e:
+            best = uu[0]
+            break
+    assert best is not None
+    d = rng.normal(size=(4000, 6))
+    d -= (d @ best)[:, None] * best
+    d *= (1e-3 * rng.uniform(size=4000) / np.linalg.norm(d, axis=1))[:, None]
+    v = best + d
+    v /= np.linalg.norm(v, axis=1, keepdims=True)
+    assert D.h(v).max(axis=1).min() >= e * (1 - 1e-12)
+    assert_arrays_close(exact.eps_exact_one(p, n, box.center_mass, box.rho, 0.5, w, hull=hull),
+                        e, rtol=0)
 
 
 # ---- robust -------------------------------------------------------------------------------

@@ -100,6 +100,7 @@ def eps_exact_certified(points: np.ndarray, normals: np.ndarray, com: np.ndarray
 
 # ---- the fast path: active-set Newton on the KKT system ---------------------------------
 NEWTON_ITERS = 12  # Newton steps per start (converging ones take 4-8; see docs/metrics.md)
+MAX_ITERS = 40  # ... and for the starts still below the best converged value
 KKT_TOL = 1e-12  # converged: KKT residual (wrench units ~1) below this
 SIGN_TOL = 1e-9  # ... and multipliers >= -SIGN_TOL, inactive contacts <= t + SIGN_TOL: a
 # contact that touches with lam ~ 0 otherwise cycles in and out (h(u) is evaluated in
@@ -211,10 +212,12 @@ def newton_l1(D: Disks, u: np.ndarray, mode: np.ndarray, lam: np.ndarray,
     multiplier cycle in and out: measured, most starts then never converge).
 
     u (q, 6) start directions, mode (q, k), lam (q, k), beta (q, k, 2) start states.
-    Returns (eps (q,): h at the converged unit u, +inf where not converged in
-    NEWTON_ITERS steps; u (q, 6); mode; lam). Every finite value is an upper bound of eps
-    (h(u) >= eps for every unit u), and eps itself where the start lay in the global
-    minimum's basin.
+    Returns (eps (q,): h at the converged unit u, +inf where not converged; u (q, 6);
+    mode; lam; the lowest h(u) of a start given up on, +inf if none). A start is given up
+    when its h exceeds WANDER times the best converged value (after 3 steps), or is not
+    below it after NEWTON_ITERS steps, or after MAX_ITERS. Every finite value is an upper
+    bound of eps (h(u) >= eps for every unit u), and eps itself where the start lay in the
+    global minimum's basin.
     """
     q, k = mode.shape
     mu = D.mu
@@ -228,8 +231,8 @@ def newton_l1(D: Disks, u: np.ndarray, mode: np.ndarray, lam: np.ndarray,
     live = np.arange(q)
     i6, r0 = np.arange(6), 8 + 3 * np.arange(k)
     BT = np.swapaxes(D.B, 1, 2)  # (k, 2, 6)
-    best = np.inf
-    for step in range(NEWTON_ITERS):
+    best = low = np.inf  # the lowest converged value; the lowest h where a start was dropped
+    for step in range(MAX_ITERS):
         uu, tt, nn = u[live], t[live], nu[live]
         md, la, be = mode[live], lam[live], beta[live]
         terms = D.terms(uu)
@@ -250,6 +253,12 @@ def newton_l1(D: Disks, u: np.ndarray, mode: np.ndarray, lam: np.ndarray,
         # a start whose h is far above the best end so far after a few steps is wandering
         # (a facet far from the touching face): measured, those never converge
         lost = (step >= 3) & (h.max(axis=1) > WANDER * best) & ~conv
+        # past NEWTON_ITERS only the starts still below the best end go on (a singular
+        # face converges linearly: two mirror contacts, measured ~30 steps)
+        lost |= (step >= NEWTON_ITERS) & (h.max(axis=1) >= best) & ~conv
+        if step == MAX_ITERS - 1:
+            lost |= ~conv
+        low = min(low, float(h[lost].max(axis=1).min())) if lost.any() else low
         settle = ((res <= SETTLE_TOL) | (since[live] >= SETTLE_STEPS)) & ~conv
         drop = (neg.min(axis=1) < -KKT_TOL) & ((md > 0).sum(axis=1) > 1) & settle
         j = np.argmin(neg, axis=1)
@@ -322,25 +331,36 @@ def newton_l1(D: Disks, u: np.ndarray, mode: np.ndarray, lam: np.ndarray,
     eps = np.full(q, np.inf)
     if ok.any():
         eps[ok] = D.h(u[ok]).max(axis=1)
-    return eps, u, mode, lam
+    return eps, u, mode, lam, low
 
 
 def is_saddle(D: Disks, u: np.ndarray, mode: np.ndarray, lam: np.ndarray, t: float) -> bool:
     """Whether the KKT point (u, mode, lam, value t) of :func:`newton_l1` is a saddle: on
     the directions d that keep every touching part touching to first order (p_i . d = 0
-    for curved contacts, C_i . d = 0 and B_i^T d = 0 for flat ones, u . d = 0), h changes
-    by ``d^T (sum lam_i H_i - t I) d / 2``; a negative value there is a saddle of the max
-    (Newton on the KKT system converges to those as readily as to minima)."""
-    _, p, g, na, _ = D.terms(u[None])
+    for curved contacts with lam_i > 0, C_i . d = 0 and B_i^T d = 0 for flat ones, u . d =
+    0), h changes by ``d^T (sum lam_i H_i - t I) d / 2``; a negative value there, along a
+    direction (either sign) that raises no other contact at t to first order, is a saddle
+    of the max (Newton on the KKT system converges to those as readily as to minima). A
+    contact at t with lam_i ~ 0 (mirror-symmetric grasps) only blocks the directions that
+    raise it."""
+    h, p, g, na, _ = D.terms(u[None])
+    h, p, g, na = h[0], p[0], g[0], na[0]
     cur, flat = mode == CURVED, mode == FLAT
-    A = np.vstack([u[None], p[0][cur], D.C[flat]] + [D.B[i].T for i in np.flatnonzero(flat)])
+    strong = cur & (lam > SIGN_TOL)
+    A = np.vstack([u[None], p[strong], D.C[flat]] + [D.B[i].T for i in np.flatnonzero(flat)])
     _, sv, vt = np.linalg.svd(A)
     N = vt[int((sv > 1e-9 * sv[0]).sum()):].T  # (6, free) directions along the face
     if N.shape[1] == 0:
         return False
-    H = np.einsum("i,ia,ib->ab", np.where(cur, D.mu * lam / na[0], 0.0), g[0], g[0])
-    H -= t * np.eye(6)
-    return bool(np.linalg.eigvalsh(N.T @ H @ N)[0] < -1e-9 * max(1.0, abs(t)))
+    H = np.einsum("i,ia,ib->ab", np.where(cur, D.mu * lam / na, 0.0), g, g) - t * np.eye(6)
+    ev, vec = np.linalg.eigh(N.T @ H @ N)
+    weak = ~strong & ~flat & (h >= t - SIGN_TOL * max(1.0, abs(t)))
+    for j in np.flatnonzero(ev < -1e-9 * max(1.0, abs(t))):
+        d = N @ vec[:, j]
+        rise = p[weak] @ d
+        if (rise <= 1e-9).all() or (rise >= -1e-9).all():
+            return True
+    return False
 
 
 def start_contacts(start: np.ndarray, D: Disks) -> np.ndarray:
@@ -416,7 +436,7 @@ def eps_l1_newton(r: np.ndarray, n_in: np.ndarray, mu: float, rho: float, start:
     # three vertices of one polygon span its plane: the facet holds that whole disk's plane
     mode = np.where(cnt >= 3, FLAT, np.where(cnt > 0, CURVED, INACTIVE))
     beta = np.einsum("kja,qka->qkj", np.linalg.pinv(D.B), dsum) * (mode == FLAT)[..., None]
-    eps, u, md, la = newton_l1(D, nrm[cand], mode, lam, beta)
+    eps, u, md, la, low = newton_l1(D, nrm[cand], mode, lam, beta)
     fin = np.flatnonzero(np.isfinite(eps))
     best, last = np.inf, np.nan
     for j in fin[np.argsort(eps[fin])]:  # lowest first; one saddle check per distinct value
@@ -428,6 +448,6 @@ def eps_l1_newton(r: np.ndarray, n_in: np.ndarray, mu: float, rho: float, start:
             break
     if not inside:  # only a proof of "not FC" answers here; FC only with circular cones:
         return 0.0 if best <= FC_TOL else None  # the ray argument needs the origin inside
-    if not np.isfinite(best) or best > upper * (1 + 1e-12):
-        return None
+    if not np.isfinite(best) or best > upper * (1 + 1e-12) or low < best * (1 - 1e-9):
+        return None  # no end, or a start given up on was lower than the answer
     return best
