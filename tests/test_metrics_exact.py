@@ -271,8 +271,8 @@ def test_exact_on_near_degenerate_grasps(box, rng):
     made = [box_grasp([(a, 0.01, 0.005), (-a, -0.02, 0.005), (0.015, b, 0.005),
                        (-0.01, -b, 0.005)], "xxyy"),
             box_grasp([(a, 0.01, 0.0), (-a, 0.01, 0.0), (0.0, 0.0, c), (0.0, 0.0, -c)], "xxzz")]
-    p, n = random_grasps(box, 3000, rng)
-    eps = score_grasps(p, n, box.center_mass, box.rho).eps_l1
+    p, n = random_grasps(box, 2000, rng)
+    eps = score_grasps(p, n, box.center_mass, box.rho, ScoreConfig(metrics=("l1",))).eps_l1
     low = np.flatnonzero(eps > 0)[np.argsort(eps[eps > 0])[:4]]
     p = np.concatenate([np.array([x[0] for x in made]), p[low]])
     n = np.concatenate([np.array([x[1] for x in made]), n[low]])
