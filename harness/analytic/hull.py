@@ -17,6 +17,9 @@ CHECK_TOL = 1e-7  # lower_bound(check=True): largest point-outside-facet distanc
 VIS_TOL = 1e-12  # IncrementalHull.add: beyond / on a facet, relative to the coordinates
 MAX_REBUILDS = 8  # qhull restarts of the incremental hull before the plain rebuild loop
 THIN = 1e-3  # |combined normal| / |p - r| below this: new normal solved from its vertices
+# lower_bound's matmul chunks: rows x points x d below this, half of OpenBLAS's one-thread
+# limit for gemm (m n k < 4 * 65536, interface/gemm.c)
+CHECK_MNK = 1 << 17
 
 #: support(U (k, 6) unit directions) -> (h (k,) support values, pts (k, q, 6) points of K
 #: to add for each direction: q >= 1 candidate support points, NaN rows are skipped)
@@ -176,7 +179,9 @@ class IncrementalHull:
         self.pts = np.zeros((max(4 * len(pts), 64), d))
         self.pts[:len(pts)] = pts
         self.np = len(pts)
-        self.c = pts[hull.vertices].mean(axis=0)  # the points the facets use
+        # a strictly interior point (positive weights on every vertex: the centroid of all
+        # the input points, vertices or not), for orienting new facets
+        self.c = pts.mean(axis=0)
         self.scale = float(np.abs(pts).max())
         self.cond = cond
         self.added = 0  # points inserted since the qhull build
@@ -246,9 +251,10 @@ class IncrementalHull:
         o *= sgn
         if (np.abs(side) <= tol).any():
             raise _HullBroken("new facet through the interior point")
-        slot = np.argmax(self.nbr[g] == f[:, None], axis=1)
-        if not (self.nbr[g, slot] == f).all():
+        at = self.nbr[g] == f[:, None]  # where g lists f as a neighbour: exactly once
+        if not at.any(axis=1).all():
             raise _HullBroken("adjacency")
+        slot = np.argmax(at, axis=1)
         pid = self.np
         hr = _LABELS[R]
         keys = (hr.sum(axis=1, dtype=np.uint64)[:, None] - hr).ravel()
@@ -271,8 +277,9 @@ class IncrementalHull:
         a, b = order[0::2], order[1::2]
         nbr_new = np.empty((h, d), np.int64)
         nbr_new[:, d - 1] = g
-        nbr_new[a // (d - 1), a % (d - 1)] = new[b // (d - 1)]
-        nbr_new[b // (d - 1), b % (d - 1)] = new[a // (d - 1)]
+        (qa, sa), (qb, sb) = np.divmod(a, d - 1), np.divmod(b, d - 1)
+        nbr_new[qa, sa] = new[qb]
+        nbr_new[qb, sb] = new[qa]
         self.simp[new, :d - 1] = R
         self.simp[new, d - 1] = pid
         self.nbr[new] = nbr_new
@@ -302,13 +309,19 @@ class IncrementalHull:
         (raises _HullBroken otherwise)."""
         live = np.flatnonzero(np.isfinite(self.off[:self.nf]))
         off = self.off[live]
-        # one (facets x points) product serves both
-        # an einsum, not a matmul: at 1.3e3 x 46 multithreaded BLAS took 2x the einsum's time
-        # on the loaded machine (measured); matvecs (gemv) above stay single-threaded
-        dist = np.einsum("fj,pj->fp", self.nrm[live], self.pts[:self.np]) - off[:, None]
+        # one (facets x points) product serves both: matmuls of a few hundred facets at a
+        # time, small enough (CHECK_MNK) that OpenBLAS runs each on one thread (its threads
+        # cost 2x the wall time of an einsum on the loaded machine; one-thread chunks take
+        # 1/3 of the einsum's CPU time at 1.3e3 x 46, measured)
+        nrm, pts = self.nrm[live], self.pts[:self.np]
+        dist = np.empty((len(live), len(pts)))
+        rows = max(1, CHECK_MNK // (len(pts) * self.d))
+        for i in range(0, len(live), rows):
+            np.matmul(nrm[i:i + rows], pts.T, out=dist[i:i + rows])
+        dist -= off[:, None]
         if check and not dist.max() <= CHECK_TOL * self.scale:
             raise _HullBroken(f"not convex by {dist.max():.2e}")
-        e = np.abs(np.take_along_axis(dist, self.simp[live], axis=1)).max(axis=1)
+        e = np.abs(dist[np.arange(len(live))[:, None], self.simp[live]]).max(axis=1)
         return float((off - e).min())
 
 

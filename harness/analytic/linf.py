@@ -22,13 +22,15 @@ def minkowski_support(w: np.ndarray):
     """Support function of sum_i conv({0} u w[i]) for w (k, m, 6)."""
     k, m = w.shape[:2]
     flat = np.ascontiguousarray(w.reshape(k * m, -1))
+    base = (np.arange(k) * m)[None, :]
 
     def support(u):
-        vals = (u @ flat.T).reshape(len(u), k, m)  # (d, k, m); one matmul, not an einsum
-        j = np.argmax(vals, axis=2)
-        best = np.take_along_axis(vals, j[..., None], 2)[..., 0]
+        # called once per refinement round: a few whole-array steps (take_along_axis and
+        # an einsum here cost ~0.1 ms a call, more than the arithmetic)
+        vals = (u @ flat.T).reshape(len(u), k, m)  # (d, k, m)
+        best = vals.max(axis=2)
         pos = best > 0
-        pick = w[np.arange(k)[None, :], j]  # (d, k, 6)
+        pick = flat[base + vals.argmax(axis=2)]  # (d, k, 6)
         return np.where(pos, best, 0.0).sum(axis=1), (pick * pos[..., None]).sum(axis=1)[:, None]
 
     return support
