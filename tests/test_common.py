@@ -247,10 +247,14 @@ def test_lazy_levels_give_the_greedy_cover_over_every_configuration(rng):
     lazy_n, full_n = [0] * 4, [0] * 4
     lazy = find_common(sets, cfg, score=scorer(lazy_n))
     full = find_common(sets, cfg, score=scorer(full_n), all_levels=True)
-    assert min(lazy.stats[f"anchors_level_{lv}"] for lv in (2, 3, 4)) > 0
-    assert full.stats["levels_evaluated"] == "4;3;2"
-    assert lazy.stats["levels_evaluated"] == "4"  # a common grasp decides the cover
-    assert lazy.common and [c.anchor for c in lazy.common] == [c.anchor for c in full.common]
+    assert min(full.stats[f"anchors_level_{lv}"] for lv in (2, 3, 4)) > 0
+    assert full.stats["levels_evaluated"] == "4;3;2" and full.stats["joins"] == "all pairs"
+    # A common grasp decides the cover: found by the common-first joins, nothing else.
+    assert lazy.stats["levels_evaluated"] == "4" and lazy.stats["joins"] == "common first"
+    assert lazy.stats["anchors_level_4"] == full.stats["anchors_level_4"]
+    assert lazy.stats["pairs"] < full.stats["pairs"]
+    assert lazy.common and [(c.anchor, c.matches, c.candidates) for c in lazy.common] == \
+        [(c.anchor, c.matches, c.candidates) for c in full.common]
     assert [(c.anchor, sorted(c.covers)) for c in lazy.cover] == \
         [(c.anchor, sorted(c.covers)) for c in full.cover]
     assert sum(lazy_n) < sum(full_n)  # levels 3 and 2 were never scored

@@ -474,28 +474,53 @@ def find_common(sets: Sequence[FeasibleSet], config: CommonConfig,
         sides.append(query_side(s, config))  # near-tie orders: once per object
     t_feat = time.perf_counter() - t0
 
-    # Pairwise joins: for every ordered pair (A, B), matches of A's grasps in B.
+    # Common first: each anchor object's grasps are joined with the other objects one
+    # after another, keeping only the grasps matched so far, so the anchors whose matches
+    # reach every object (level n: the common grasps) cost about n full joins instead of
+    # n (n - 1). The pairs of those rows are exactly the full join's (a grasp's near-tie
+    # orders and matches do not depend on the other rows). The full pairwise joins run
+    # only when no common grasp is feasible (the cover needs the lower levels).
     matches: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
+    level_n: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
+    full_rows: list[np.ndarray] = []  # per object: the anchors reaching every object
     n_pairs = 0
     for a in range(n_obj):
+        rows, part = None, {}
         for b in range(n_obj):
-            if a == b or trees[b] is None:
+            if b == a:
                 continue
-            ia, ib = join_sets(sets[a], feats[b], trees[b], config, side=sides[a])
-            matches[(a, b)] = (ia, ib)
-            n_pairs += len(ia)
-            say(f"join {sets[a].name} -> {sets[b].name}: {len(ia)} pairs")
-    t_join = time.perf_counter() - t0 - t_feat
+            if trees[b] is None:
+                rows = np.zeros(0, np.int64)
+                break
+            ia, ib = join_sets(sets[a], feats[b], trees[b], config,
+                               side=sides[a] if rows is None else None, rows=rows)
+            if rows is None:
+                matches[(a, b)] = (ia, ib)
+                n_pairs += len(ia)
+                say(f"join {sets[a].name} -> {sets[b].name}: {len(ia)} pairs")
+            part[b] = (ia, ib)
+            rows = np.unique(ia)
+            if len(rows) == 0:
+                break
+        full_rows.append(rows)
+        for b, (ia, ib) in part.items():
+            keep = np.isin(ia, rows)
+            level_n[(a, b)] = (ia[keep], ib[keep])
+    say("common first: " + ", ".join(f"{s.name} {len(r)}" for s, r in zip(sets, full_rows,
+                                                                         strict=True))
+        + f" anchors whose matches reach all {n_obj} objects")
 
-    # Raw coverage (ignoring eps): which objects each grasp of each object matches.
-    raw = []
-    for a in range(n_obj):
-        m = np.zeros((len(sets[a]), n_obj), bool)
-        m[:, a] = True
-        for b in range(n_obj):
-            if (a, b) in matches:
-                m[matches[(a, b)][0], b] = True
-        raw.append(m)
+    def raw_of(pairs: dict) -> list[np.ndarray]:
+        """Raw coverage (ignoring eps): which objects each grasp of each object matches."""
+        out = []
+        for a in range(n_obj):
+            m = np.zeros((len(sets[a]), n_obj), bool)
+            m[:, a] = True
+            for b in range(n_obj):
+                if (a, b) in pairs:
+                    m[pairs[(a, b)][0], b] = True
+            out.append(m)
+        return out
 
     # Lazy feasibility, level by level (an anchor's level: how many objects its raw
     # matches reach): an anchor is useful only if it is feasible and its matches in each
@@ -505,9 +530,8 @@ def find_common(sets: Sequence[FeasibleSet], config: CommonConfig,
     # cover from higher levels is already decided.
     configs: list[CommonConfiguration] = []
     levels = [lv for lv in range(n_obj, 1, -1)]
-    raw_levels = {lv: int(sum(int(np.sum(r.sum(axis=1) == lv)) for r in raw))
-                  for lv in levels}
-
+    pairs_of = level_n  # read by evaluate / _configuration at call time
+    raw = raw_of(level_n)
     def evaluate(level: int) -> None:
         for a in range(n_obj):
             cand = np.flatnonzero(raw[a].sum(axis=1) == level)
@@ -516,9 +540,9 @@ def find_common(sets: Sequence[FeasibleSet], config: CommonConfig,
             feasible = ensure(a, cand)
             cand = cand[feasible]
             for b in range(n_obj):
-                if (a, b) not in matches:
+                if (a, b) not in pairs_of:
                     continue
-                ia, ib = matches[(a, b)]
+                ia, ib = pairs_of[(a, b)]
                 sel = np.isin(ia, cand)
                 if sel.any():
                     ensure(b, ib[sel])
@@ -530,9 +554,9 @@ def find_common(sets: Sequence[FeasibleSet], config: CommonConfig,
     def _configuration(a: int, row: int) -> CommonConfiguration | None:
         mt, ep, nc = {a: row}, {a: float(eps[a][row])}, {a: 1}
         for b in range(n_obj):
-            if (a, b) not in matches:
+            if (a, b) not in pairs_of:
                 continue
-            ia, ib = matches[(a, b)]
+            ia, ib = pairs_of[(a, b)]
             lo, hi = np.searchsorted(ia, [row, row + 1])
             bs = ib[lo:hi]
             if len(bs) == 0:
@@ -553,9 +577,29 @@ def find_common(sets: Sequence[FeasibleSet], config: CommonConfig,
 
     evaluated = [levels.pop(0)]
     evaluate(evaluated[0])
+    joins = "common first"
+    everything = frozenset(range(n_obj))
+    if all_levels or not any(c.covers == everything for c in configs):
+        # No feasible common grasp: the remaining full joins, then the lower levels.
+        joins = "all pairs"
+        for a in range(n_obj):
+            for b in range(n_obj):
+                if a == b or trees[b] is None or (a, b) in matches:
+                    continue
+                ia, ib = join_sets(sets[a], feats[b], trees[b], config, side=sides[a])
+                matches[(a, b)] = (ia, ib)
+                n_pairs += len(ia)
+                say(f"join {sets[a].name} -> {sets[b].name}: {len(ia)} pairs")
+        pairs_of = matches
+        raw = raw_of(matches)
+        configs = []
+        evaluate(evaluated[0])  # the same level-n configurations (eps already known)
+    raw_levels = {lv: int(sum(int(np.sum(r.sum(axis=1) == lv)) for r in raw))
+                  for lv in range(n_obj, 1, -1)} if joins == "all pairs" else \
+        {n_obj: int(sum(len(r) for r in full_rows))}
+    t_join = time.perf_counter() - t0 - t_feat  # joins and the scoring of level n
     t_cover = time.perf_counter()
 
-    everything = frozenset(range(n_obj))
     common = sorted((c for c in configs if c.covers == everything),
                     key=lambda c: (-c.min_eps, c.anchor))
     # Objects with any feasible grasp (singletons count: the per-object grasp covers it).
@@ -615,7 +659,7 @@ def find_common(sets: Sequence[FeasibleSet], config: CommonConfig,
     stats.update({"scored_" + s.name: scored[k] for k, s in enumerate(sets)})
     stats.update({f"anchors_level_{lv}": k for lv, k in raw_levels.items()})
     stats.update(pairs=n_pairs, configurations=len(configs), common=len(common),
-                 levels_evaluated=";".join(map(str, evaluated)),
+                 levels_evaluated=";".join(map(str, evaluated)), joins=joins,
                  time_features_s=t_feat, time_join_s=t_join,
                  time_cover_s=time.perf_counter() - t_cover,
                  time_s=time.perf_counter() - t0)
