@@ -162,15 +162,33 @@ def _oriented_orders(points: np.ndarray) -> np.ndarray:
     return np.where((vol >= 0)[:, None, None], _EVEN[None], _ODD[None])
 
 
+_EDGE_ID = np.full((4, 4), -1, dtype=np.int64)
+for _k, (_i, _j) in enumerate(EDGES):
+    _EDGE_ID[_i, _j] = _EDGE_ID[_j, _i] = _k
+# Face k of a tetrahedron: the three contacts other than k (its apex), and its edges.
+_FACE_EDGES = np.array([[_EDGE_ID[a, b] for a, b in ((f[0], f[1]), (f[0], f[2]), (f[1], f[2]))]
+                        for f in ([x for x in range(4) if x != k] for k in range(4))])
+
+
 def _order_keys(points: np.ndarray, orders: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Face (p0 p1 p2) area and edge-ratio |p0p1| / longest edge of that face, (G, 12)."""
-    g = np.arange(len(points))[:, None]
-    p0, p1, p2 = (points[g, orders[:, :, i]] for i in range(3))
-    area = 0.5 * np.linalg.norm(np.cross(p1 - p0, p2 - p0), axis=-1)
-    e01 = np.linalg.norm(p1 - p0, axis=-1)
-    longest = np.maximum(e01, np.maximum(np.linalg.norm(p2 - p0, axis=-1),
-                                         np.linalg.norm(p2 - p1, axis=-1)))
-    return area, e01 / np.maximum(longest, 1e-300)
+    """Face (p0 p1 p2) area and edge-ratio |p0p1| / longest edge of that face, (G, 12).
+
+    From the six edge lengths and four face areas, looked up per order (an order's face is
+    the one opposite its apex p3): the three orders on one face get bit-identical areas,
+    and nothing is gathered per order (3x faster than per-order cross products).
+    """
+    lengths = np.stack([np.linalg.norm(points[:, j] - points[:, i], axis=1)
+                        for i, j in EDGES], axis=1)  # (G, 6)
+    areas = np.empty((len(points), 4))
+    for k in range(4):
+        a, b, c = (x for x in range(4) if x != k)
+        areas[:, k] = 0.5 * np.linalg.norm(np.cross(points[:, b] - points[:, a],
+                                                    points[:, c] - points[:, a]), axis=1)
+    longest = lengths[:, _FACE_EDGES].max(axis=2)  # (G, 4) per face
+    apex = orders[:, :, 3]
+    area = np.take_along_axis(areas, apex, axis=1)
+    e01 = np.take_along_axis(lengths, _EDGE_ID[orders[:, :, 0], orders[:, :, 1]], axis=1)
+    return area, e01 / np.maximum(np.take_along_axis(longest, apex, axis=1), 1e-300)
 
 
 def _quantised(x: np.ndarray, scale: np.ndarray) -> np.ndarray:
