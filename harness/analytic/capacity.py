@@ -18,15 +18,27 @@ radius epsilon and touches it at its closest facet, ``min_u capacity_l1(u) = eps
   the first edge towards the contacts' centroid (the linearisation behind eps_l1 / eps_linf
   in harness.analytic.wrench.primitive_wrenches), one LP (scipy HiGHS) for all directions
   of a grasp: the blocks are independent, so one call amortises the solver set-up.
-- ``cone="circular"``: the exact Coulomb cones. scipy has no SOCP solver; the capacity is
-  found by column generation with a certified bracket. The LP over the current edges gives
-  a lower bound ``lo`` (its forces lie in the circular cones); its dual ``y`` (with
-  ``-u.y = 1``) gives the upper bound ``h(y)`` where h is the GWS support function, closed
-  form for circular cones (ALGORITHMS.md): per contact ``max(0, g.n_in + mu |g_tan|)``,
-  ``g = y_f + (y_t x (p_i - c)) / rho``, maxed over contacts for L1, summed for Linf (weak
-  duality: any point t(-u) of the GWS has ``t = t(-u).y <= h(y)``). The maximisers of h
-  (one edge per contact) are added as new columns until ``hi - lo <= tol``; ``lo`` is
-  returned (a force distribution that attains it exists).
+- ``cone="circular"``: the exact Coulomb cones, a small second-order cone program per
+  direction: in the contact frame ``f_i = a_i n_in + mu (b_i t1 + c_i t2)`` with
+  ``a_i >= |(b_i, c_i)|`` (four 3-D Lorentz cones), 5 equality rows (the wrench has no
+  component orthogonal to u) plus the budget rows, maximise ``t = -u . sum_i w(f_i)``.
+  Solved for all directions at once by a batched primal-dual interior-point method with
+  Nesterov-Todd scaling and Mehrotra's predictor-corrector (the cone-LP algorithm of CVXOPT:
+  Vandenberghe 2010, "The CVXOPT linear and quadratic cone program solvers", sections 2-4;
+  Andersen, Roos & Terlaky 2003), ~10 iterations of 6x6 / 9x9 normal equations, solved by
+  a QR factor of the scaled constraint matrix with one step of iterative refinement. Each
+  direction stops on a certified bracket: ``lo`` = the value of the current primal point
+  (inside its cones, budget rescaled to hold exactly; accepted where its wrench is along
+  -u to 1e-10), ``hi = h(v)`` with ``v = Q y - u`` built from the equality rows' dual
+  (``-u.v = 1``), where h is the GWS support function, closed form for circular cones
+  (ALGORITHMS.md): per contact ``max(0, g.n_in + mu |g_tan|)``,
+  ``g = v_f + (v_t x (p_i - c)) / rho``, maxed over contacts for L1, summed for Linf
+  (weak duality: any point t(-u) of the GWS has ``t = t(-u).v <= h(v)``, whatever v).
+  A direction whose bracket has not closed after IPM_MAX_ITERATIONS (not seen on the
+  tests' grasps; a safeguard) is solved by the reference method, column generation
+  (``method="column_generation"``): the LP over the current edges gives ``lo`` (its forces
+  lie in the circular cones), its dual gives ``hi = h(y)``, the maximisers of h (one edge
+  per contact) are added as new columns until ``hi - lo <= tol``. ``lo`` is returned.
 
 Grasps that do not resist a direction (not force closure) have capacity 0 there, never
 NaN; contacts with non-finite values have capacity 0 everywhere.
@@ -46,6 +58,11 @@ ZERO_TOL = 1e-9  # capacities (dimensionless) below this are 0: HiGHS' feasibili
 CIRCULAR_RTOL = 1e-6  # relative bracket width where column generation stops (HiGHS ~1e-7)
 CIRCULAR_ATOL = 1e-10  # absolute bracket width (directions of capacity ~0)
 CIRCULAR_MAX_ROUNDS = 60  # column-generation rounds; the bracket is still valid if reached
+METHODS = ("ipm", "column_generation")  # circular cones: the fast solver and the reference
+IPM_RTOL = 1e-8  # the IPM's bracket width: ~1 iteration more than 1e-6 (superlinear end)
+IPM_MAX_ITERATIONS = 40  # measured: <= 16 on 60 random l_shape grasps x 24 directions
+IPM_STEP = 0.99  # fraction of the step to the cone boundary (CVXOPT's 0.99)
+IPM_OFF_AXIS = 1e-10  # largest wrench component orthogonal to -u of an accepted primal point
 
 
 def direction_capacity(points, normals, com, rho: float, mu: float, directions,
@@ -67,17 +84,24 @@ def direction_capacity(points, normals, com, rho: float, mu: float, directions,
 
 def capacity_bracket(points, normals, com, rho: float, mu: float, directions,
                      model: str = "l1", cone: str = "linear", cone_edges: int = 8,
-                     rtol: float = CIRCULAR_RTOL) -> tuple[np.ndarray, np.ndarray]:
+                     rtol: float | None = None,
+                     method: str = "ipm") -> tuple[np.ndarray, np.ndarray]:
     """(lo, hi), each (D,): certified bounds on the capacity (``lo`` = the returned value).
 
-    For ``cone="linear"`` lo == hi (the LP optimum). For ``cone="circular"`` hi comes from
-    the circular support function at the LP dual, so ``lo <= exact <= hi`` whatever the
-    number of rounds; arguments as :func:`direction_capacity`.
+    For ``cone="linear"`` lo == hi (the LP optimum). For ``cone="circular"`` hi is the
+    circular support function at a dual point, so ``lo <= exact <= hi`` whatever the
+    number of iterations; ``rtol``: relative bracket width where the solver stops
+    (None: IPM_RTOL for the IPM, CIRCULAR_RTOL for column generation);
+    ``method``: "ipm" (the batched interior-point method, default) or
+    "column_generation" (the slower reference); other arguments as
+    :func:`direction_capacity`.
     """
     if model not in MODELS:
         raise HarnessError(f"model = {model!r} is unknown; allowed: {', '.join(MODELS)}")
     if cone not in CONES:
         raise HarnessError(f"cone = {cone!r} is unknown; allowed: {', '.join(CONES)}")
+    if method not in METHODS:
+        raise HarnessError(f"method = {method!r} is unknown; allowed: {', '.join(METHODS)}")
     mu = check_mu(mu)
     rho = float(rho)
     if not (np.isfinite(rho) and rho > 0):
@@ -104,7 +128,15 @@ def capacity_bracket(points, normals, com, rho: float, mu: float, directions,
     if cone == "linear":
         lo, _ = _solve(r, edges, u, rho, model)
         return lo, lo.copy()
-    return _circular(r, nrm, edges, u, rho, mu, model, rtol)
+    if method == "column_generation":
+        return _circular(r, nrm, edges, u, rho, mu, model,
+                         CIRCULAR_RTOL if rtol is None else float(rtol))
+    rtol = IPM_RTOL if rtol is None else float(rtol)
+    lo, hi, ok = _circular_ipm(r, -nrm, u, rho, mu, model, rtol)
+    if not ok.all():  # safeguard: the reference method for what the IPM left open
+        bad = np.flatnonzero(~ok)
+        lo[bad], hi[bad] = _circular(r, nrm, edges, u[bad], rho, mu, model, rtol)
+    return lo, hi
 
 
 def _unit_directions(directions) -> np.ndarray:
@@ -160,7 +192,8 @@ def _solve(r: np.ndarray, edges: np.ndarray, u: np.ndarray, rho: float,
 
 
 def _support_circular(r: np.ndarray, n_in: np.ndarray, y: np.ndarray, rho: float,
-                      mu: float, model: str) -> tuple[np.ndarray, np.ndarray]:
+                      mu: float, model: str,
+                      with_forces: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
     """Circular-cone GWS support h(y) (D,) and each contact's maximising force (D, 4, 3)."""
     g = y[:, None, :3] + np.cross(y[:, None, 3:], r[None]) / rho  # (D, 4, 3)
     gn = np.einsum("dij,ij->di", g, n_in)
@@ -168,6 +201,8 @@ def _support_circular(r: np.ndarray, n_in: np.ndarray, y: np.ndarray, rho: float
     gtn = np.linalg.norm(gt, axis=-1)
     per = np.maximum(0.0, gn + mu * gtn)  # (D, 4): best wrench of each contact along y
     h = per.max(axis=1) if model == "l1" else per.sum(axis=1)
+    if not with_forces:
+        return h, None
     # Where g is (nearly) along the normal every rim point is as good and gt is rounding
     # noise whose direction is not tangent: use the axis force n_in instead (the support
     # value is unchanged), and re-project the others so each column stays in its cone.
@@ -180,7 +215,7 @@ def _support_circular(r: np.ndarray, n_in: np.ndarray, y: np.ndarray, rho: float
 
 
 def _circular(r, nrm, edges, u, rho, mu, model, rtol):
-    """Column generation over circular-cone edges; see the module docstring."""
+    """Column generation over circular-cone edges (the reference); see the module docstring."""
     n_in = -nrm
     d = len(u)
     cols = np.broadcast_to(edges, (d, *edges.shape)).copy()  # (D, 4, k, 3)
@@ -211,3 +246,234 @@ def _circular(r, nrm, edges, u, rho, mu, model, rtol):
     lo[lo < ZERO_TOL] = 0.0
     hi = np.maximum(hi, lo)
     return lo, hi
+
+
+# ---- circular cones: batched primal-dual interior-point method ---------------------------
+# Variables x = (budget slacks (nb), s_1, ..., s_4) with s_i = (a_i, b_i, c_i) in the
+# Lorentz cone a_i >= |(b_i, c_i)|: the cone K = R+^nb x (Q^3)^4 (self-dual), its identity
+# e = (1, ..., (1, 0, 0), ...). Standard form: min c.x s.t. A x = b, x in K; dual
+# max b.y s.t. A^T y + z = c, z in K. Arrays carry a leading batch axis (directions).
+
+def _mv(mat: np.ndarray, vec: np.ndarray) -> np.ndarray:
+    """Batched matrix-vector product (B, i, j) x (B, j) -> (B, i)."""
+    return (mat @ vec[..., None])[..., 0]
+
+
+def _soc(v: np.ndarray, nb: int) -> np.ndarray:
+    """The four Lorentz-cone blocks of x (B, n) as a (B, 4, 3) view."""
+    return v[:, nb:].reshape(len(v), 4, 3)
+
+
+def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Inner product over the last axis (one C call: these arrays are tiny)."""
+    return np.einsum("...i,...i->...", a, b)
+
+
+def _jordan_product(lam: np.ndarray, a: np.ndarray, nb: int) -> np.ndarray:
+    """lam o a: elementwise on R+, (l.a, l0 a1 + a0 l1) on each Lorentz block."""
+    out = np.empty_like(a)
+    out[:, :nb] = lam[:, :nb] * a[:, :nb]
+    lq, aq, oq = _soc(lam, nb), _soc(a, nb), _soc(out, nb)
+    oq[..., 0] = _dot(lq, aq)
+    oq[..., 1:] = lq[..., :1] * aq[..., 1:] + aq[..., :1] * lq[..., 1:]
+    return out
+
+
+def _jordan_divide(lam: np.ndarray, b: np.ndarray, nb: int) -> np.ndarray:
+    """a with lam o a = b (lam in the interior of K)."""
+    out = np.empty_like(b)
+    out[:, :nb] = b[:, :nb] / lam[:, :nb]
+    lq, bq, oq = _soc(lam, nb), _soc(b, nb), _soc(out, nb)
+    l0, l1 = lq[..., 0], lq[..., 1:]
+    a0 = (l0 * bq[..., 0] - _dot(l1, bq[..., 1:])) / (l0 * l0 - _dot(l1, l1))
+    oq[..., 0] = a0
+    oq[..., 1:] = (bq[..., 1:] - a0[..., None] * l1) / l0[..., None]
+    return out
+
+
+def _max_step(lam: np.ndarray, d: np.ndarray, nb: int) -> np.ndarray:
+    """Largest alpha (B,) with lam + alpha d in K, lam in the interior (inf if unbounded).
+
+    On a Lorentz block q(alpha) = (l0 + alpha d0)^2 - |l1 + alpha d1|^2 = c + 2 b alpha +
+    a alpha^2 with c > 0; the path leaves the cone at the smallest positive root, which is
+    c / (-b + sqrt(b^2 - a c)) where one exists (a < 0, or b < 0), written in the form that
+    does not cancel.
+    """
+    ls, ds = lam[:, :nb], d[:, :nb]
+    neg = ds < 0
+    ratio = np.where(neg, ls / np.where(neg, -ds, 1.0), np.inf).min(axis=1)
+    lq, dq = _soc(lam, nb) * _J3_DIAG, _soc(d, nb)
+    c = _dot(lq, _soc(lam, nb))
+    b = _dot(lq, dq)
+    a = _dot(dq * _J3_DIAG, dq)
+    den = -b + np.sqrt(np.maximum(b * b - a * c, 0.0))
+    leave = ((a < 0) | (b < 0)) & (den > 0)
+    cone = np.where(leave, c / np.where(leave, den, 1.0), np.inf).min(axis=1)
+    return np.minimum(ratio, cone)
+
+
+_J3_DIAG = np.array([1.0, -1.0, -1.0])
+_J3 = np.diag(_J3_DIAG)
+_E3 = np.array([1.0, 0.0, 0.0])
+
+
+def _block_index(nb: int) -> tuple[np.ndarray, np.ndarray]:
+    """Row and column indices (36,) of the four 3x3 Lorentz blocks of an (n, n) matrix."""
+    blk = nb + 3 * np.arange(4)[:, None, None]
+    rows = blk + np.arange(3)[None, :, None] + np.zeros((1, 1, 3), int)
+    cols = blk + np.arange(3)[None, None, :] + np.zeros((1, 3, 1), int)
+    return rows.reshape(36), cols.reshape(36)
+
+
+_SOC_BLOCK_INDEX = {nb: _block_index(nb) for nb in (1, 4)}
+
+
+def _nt_scaling(x: np.ndarray, z: np.ndarray, nb: int) -> tuple[np.ndarray, np.ndarray,
+                                                                np.ndarray]:
+    """Nesterov-Todd scaling: W, W^-1 (B, n, n) symmetric, lam = W z = W^-1 x (B, n).
+
+    R+: W = sqrt(x / z). Lorentz block (Vandenberghe 2010, section 4.3): with
+    x_ = x / sqrt(x'Jx), z_ = z / sqrt(z'Jz), gamma = sqrt((1 + x_.z_) / 2),
+    w = (x_ + J z_) / (2 gamma), v = (w + e) / sqrt(2 (w0 + 1)),
+    beta = (x'Jx / z'Jz)^(1/4): W = beta (2 v v' - J), W^-1 = (2 J v v' J - J) / beta.
+    """
+    bsz, n = x.shape
+    w = np.zeros((bsz, n, n))
+    wi = np.zeros((bsz, n, n))
+    diag = np.arange(nb)
+    ws = np.sqrt(x[:, :nb] / z[:, :nb])
+    w[:, diag, diag] = ws
+    wi[:, diag, diag] = 1.0 / ws
+    xq, zq = _soc(x, nb), _soc(z, nb)
+    xn = np.sqrt(np.maximum(_dot(xq * _J3_DIAG, xq), 1e-300))
+    zn = np.sqrt(np.maximum(_dot(zq * _J3_DIAG, zq), 1e-300))
+    xb, zb = xq / xn[..., None], zq / zn[..., None]
+    gam = np.sqrt(np.maximum(0.5 * (1.0 + _dot(xb, zb)), 1e-300))
+    wv = (xb + zb * _J3_DIAG) / (2.0 * gam[..., None])
+    v = (wv + _E3) / np.sqrt(2.0 * (wv[..., 0] + 1.0))[..., None]
+    beta = np.sqrt(xn / zn)[..., None, None]
+    jv = v * _J3_DIAG
+    rows, cols = _SOC_BLOCK_INDEX[nb]
+    w[:, rows, cols] = (beta * (2.0 * v[..., :, None] * v[..., None, :] - _J3)
+                        ).reshape(bsz, 36)
+    wi[:, rows, cols] = ((2.0 * jv[..., :, None] * jv[..., None, :] - _J3) / beta
+                         ).reshape(bsz, 36)
+    return w, wi, _mv(w, z)
+
+
+def _circular_ipm(r: np.ndarray, n_in: np.ndarray, u: np.ndarray, rho: float, mu: float,
+                  model: str, rtol: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Circular-cone capacity of D directions by the batched IPM (module docstring).
+
+    r (4, 3): lever arms p_i - c (m); n_in (4, 3): inward unit normals; u (D, 6) unit.
+    Returns (lo, hi, ok), each (D,): ``lo <= exact <= hi`` always (lo = 0, hi = inf where
+    nothing was certified); ok where ``hi - lo <= CIRCULAR_ATOL + rtol * lo``.
+    """
+    from harness.analytic.friction import tangent_frames
+
+    d = len(u)
+    t1, t2 = tangent_frames(n_in)  # any tangent basis: the circular cone has no edges
+    frame = np.stack([n_in, mu * t1, mu * t2], axis=-1)  # (4, 3, 3): f_i = frame_i s_i
+    tau = np.cross(r[:, :, None], frame, axisa=1, axisb=1, axisc=1) / rho
+    wrench = np.concatenate([frame, tau], axis=1).transpose(1, 0, 2).reshape(6, 12)
+    # An orthonormal basis of u's orthogonal complement: the last 5 columns of a complete QR.
+    q = np.linalg.qr(u[:, :, None], mode="complete")[0][:, :, 1:]  # (D, 6, 5)
+    nb = 1 if model == "l1" else 4
+    n, m = nb + 12, 5 + nb
+    a_mat = np.zeros((d, m, n))
+    a_mat[:, :5, nb:] = np.swapaxes(q, 1, 2) @ wrench
+    a_mat[:, 5 + np.arange(nb), np.arange(nb)] = 1.0  # slack + normal force(s) = 1
+    a_mat[:, 5 + (np.zeros(4, int) if nb == 1 else np.arange(4)), nb + 3 * np.arange(4)] = 1.0
+    a_t = np.swapaxes(a_mat, 1, 2).copy()
+    b_vec = np.zeros(m)
+    b_vec[5:] = 1.0
+    c_vec = np.zeros((d, n))
+    c_vec[:, nb:] = u @ wrench  # min c.x = max t, t = -u . (wrench s)
+    e = np.zeros(n)
+    e[:nb] = 1.0
+    e[nb::3] = 1.0
+    degree = nb + 4
+    lo = np.zeros(d)
+    hi = np.full(d, np.inf)
+    ok = np.zeros(d, bool)
+    # Working arrays hold the directions still open (act); finished ones leave them.
+    act = np.arange(d)
+    x = np.tile(e, (d, 1))
+    z = x.copy()
+    y = np.zeros((d, m))
+    qa, ua, aa, at, ca = q, u, a_mat, a_t, c_vec
+    with np.errstate(all="ignore"):
+        for _ in range(IPM_MAX_ITERATIONS + 1):
+            # Upper bound: the support function at v = Q y_eq - u (-u.v = 1); on contact i,
+            # k = wrench_i' v = (g.n_in, mu g.t1, mu g.t2), its value max(0, k0 + |k12|).
+            k = ((_mv(qa, y[:, :5]) - ua) @ wrench).reshape(-1, 4, 3)
+            per = np.maximum(0.0, k[..., 0] + np.sqrt(_dot(k[..., 1:], k[..., 1:])))
+            h = per.max(axis=1) if nb == 1 else per.sum(axis=1)
+            # Lower bound: the primal forces (inside their cones), budget rescaled to hold,
+            # accepted where their wrench is along -u.
+            sq = _soc(x, nb)
+            load = sq[..., 0].sum(axis=1) if nb == 1 else sq[..., 0].max(axis=1)
+            wr = (x[:, nb:] @ wrench.T) / np.maximum(load, 1.0)[:, None]
+            inside = (sq[..., 0] ** 2 >= _dot(sq[..., 1:], sq[..., 1:])).all(axis=1) \
+                & (sq[..., 0] >= 0).all(axis=1)
+            off = _mv(np.swapaxes(qa, 1, 2), wr)
+            t_lo = -_dot(ua, wr)
+            good = inside & (_dot(off, off) <= IPM_OFF_AXIS ** 2) & np.isfinite(t_lo)
+            lo_a = np.where(good, np.maximum(lo[act], t_lo), lo[act])
+            hi_a = np.where(np.isfinite(h), np.minimum(hi[act], h), hi[act])
+            lo[act], hi[act] = lo_a, hi_a
+            fin = hi_a - lo_a <= CIRCULAR_ATOL + rtol * lo_a
+            ok[act[fin]] = True
+            # A direction stops once certified, or when its iterates stop being finite.
+            alive = ~fin & np.isfinite(x).all(axis=1) & np.isfinite(z).all(axis=1) \
+                & np.isfinite(y).all(axis=1)
+            if not alive.all():
+                if not alive.any():
+                    break
+                act = act[alive]
+                x, z, y = x[alive], z[alive], y[alive]
+                qa, ua, aa, at, ca = qa[alive], ua[alive], aa[alive], at[alive], ca[alive]
+            rp = b_vec - _mv(aa, x)
+            rd = ca - _mv(at, y) - z
+            w, wi, lam = _nt_scaling(x, z, nb)
+            w2 = w @ w
+            # Normal equations (A W)(A W)' dy = rhs through the QR factor of (A W)': the
+            # factor is as well conditioned as A W, the product twice as badly.
+            rfi = np.linalg.inv(np.linalg.qr(w @ at, mode="r"))  # (A W)(A W)' = R'R
+            rfit = np.swapaxes(rfi, 1, 2)
+            gap = _dot(lam, lam) / degree
+
+            def newton(ep, ed, qv, aa=aa, at=at, w=w, w2=w2, rfi=rfi, rfit=rfit):
+                # A dx = ep, A'dy + dz = ed, W^-1 dx + W dz = qv, eliminated to dy.
+                wq = _mv(w, qv)
+                dy = _mv(rfi, _mv(rfit, ep - _mv(aa, wq - _mv(w2, ed))))
+                dz = ed - _mv(at, dy)
+                return wq - _mv(w2, dz), dy, dz
+
+            def solve(rc, rp=rp, rd=rd, lam=lam, aa=aa, at=at, w=w, wi=wi, newton=newton):
+                qv = _jordan_divide(lam, rc, nb)
+                dx, dy, dz = newton(rp, rd, qv)
+                # One step of iterative refinement: near the optimum W's condition grows
+                # like 1 / gap and without it the primal residual grew (measured).
+                ex, ey, ez = newton(rp - _mv(aa, dx), rd - _mv(at, dy) - dz,
+                                    qv - _mv(wi, dx) - _mv(w, dz))
+                dx, dy, dz = dx + ex, dy + ey, dz + ez
+                return dx, dy, dz, _mv(wi, dx), _mv(w, dz)
+
+            def step(lam, dxb, dzb):
+                both = _max_step(np.concatenate([lam, lam]), np.concatenate([dxb, dzb]), nb)
+                return np.minimum(both[:len(lam)], both[len(lam):])
+
+            # Mehrotra predictor-corrector (Vandenberghe 2010, section 5).
+            ll = _jordan_product(lam, lam, nb)
+            _, _, _, dxb, dzb = solve(-ll)
+            sigma = (1.0 - np.minimum(1.0, step(lam, dxb, dzb))) ** 3
+            rc = -ll - _jordan_product(dxb, dzb, nb) + (sigma * gap)[:, None] * e
+            dx, dy, dz, dxb, dzb = solve(rc)
+            alpha = np.minimum(1.0, IPM_STEP * step(lam, dxb, dzb))[:, None]
+            x = x + alpha * dx
+            z = z + alpha * dz
+            y = y + alpha * dy
+    lo[lo < ZERO_TOL] = 0.0
+    hi = np.maximum(hi, lo)
+    return lo, hi, ok
