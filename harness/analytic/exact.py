@@ -260,25 +260,27 @@ def newton_l1(D: Disks, u: np.ndarray, mode: np.ndarray, lam: np.ndarray,
             lost |= ~conv
         low = min(low, float(h[lost].max(axis=1).min())) if lost.any() else low
         settle = ((res <= SETTLE_TOL) | (since[live] >= SETTLE_STEPS)) & ~conv
-        drop = (neg.min(axis=1) < -KKT_TOL) & ((md > 0).sum(axis=1) > 1) & settle
-        j = np.argmin(neg, axis=1)
-        md[drop, j[drop]] = INACTIVE
-        la[drop, j[drop]] = 0.0
-        be[drop, j[drop]] = 0.0
-        swap = outside & (settle & ~drop)[:, None]
-        if swap.any():  # beta past the rim: one curved support point in its direction
-            qi, ci = np.nonzero(swap)
-            uu[qi] += 1e-6 * np.einsum("qaj,qj->qa", D.B[ci], be[qi, ci] / nb[qi, ci, None])
-            md[qi, ci] = CURVED
-            be[qi, ci] = 0.0
-        fold = kink & ~(drop[:, None] | swap)  # at the kink: the whole disk touches
-        md[fold] = FLAT
-        be[fold] = mu * la[fold, None] * al[fold] / na[fold, None]
-        add = (over.max(axis=1) > KKT_TOL) & settle & ~drop & ~swap.any(axis=1)
-        j = np.argmax(over, axis=1)
-        md[add, j[add]] = np.where(na[add, j[add]] <= KINK, FLAT, CURVED)
-        changed = drop | swap.any(axis=1) | fold.any(axis=1) | add
-        mode[live], lam[live], beta[live] = md, la, be
+        changed = np.zeros(len(live), bool)
+        if settle.any() or kink.any():
+            drop = (neg.min(axis=1) < -KKT_TOL) & ((md > 0).sum(axis=1) > 1) & settle
+            j = np.argmin(neg, axis=1)
+            md[drop, j[drop]] = INACTIVE
+            la[drop, j[drop]] = 0.0
+            be[drop, j[drop]] = 0.0
+            swap = outside & (settle & ~drop)[:, None]
+            if swap.any():  # beta past the rim: one curved support point in its direction
+                qi, ci = np.nonzero(swap)
+                uu[qi] += 1e-6 * np.einsum("qaj,qj->qa", D.B[ci], be[qi, ci] / nb[qi, ci, None])
+                md[qi, ci] = CURVED
+                be[qi, ci] = 0.0
+            fold = kink & ~(drop[:, None] | swap)  # at the kink: the whole disk touches
+            md[fold] = FLAT
+            be[fold] = mu * la[fold, None] * al[fold] / na[fold, None]
+            add = (over.max(axis=1) > KKT_TOL) & settle & ~drop & ~swap.any(axis=1)
+            j = np.argmax(over, axis=1)
+            md[add, j[add]] = np.where(na[add, j[add]] <= KINK, FLAT, CURVED)
+            changed = drop | swap.any(axis=1) | fold.any(axis=1) | add
+            mode[live], lam[live], beta[live] = md, la, be
         since[live] = np.where(changed, 0, since[live] + 1)
         keep = ~(conv | lost)
         live = live[keep]
@@ -414,6 +416,8 @@ def eps_l1_newton(r: np.ndarray, n_in: np.ndarray, mu: float, rho: float, start:
     inside = off.min() > FC_TOL
     if upper <= FC_TOL:
         return 0.0  # a direction in which the body does not reach past the origin
+    if not inside:  # FC at most with circular cones: the ray argument needs the origin
+        return None  # inside (Newton from the separating facets: measured up to 6x slower)
     cand = np.flatnonzero(off <= upper * (1 + 1e-9))
     simp = hull.simplices[cand]
     v = start[simp]  # (q, 6, 6)
@@ -446,8 +450,6 @@ def eps_l1_newton(r: np.ndarray, n_in: np.ndarray, mu: float, rho: float, start:
         if not is_saddle(D, u[j], md[j], la[j], eps[j]):
             best = float(eps[j])
             break
-    if not inside:  # only a proof of "not FC" answers here; FC only with circular cones:
-        return 0.0 if best <= FC_TOL else None  # the ray argument needs the origin inside
     if not np.isfinite(best) or best > upper * (1 + 1e-12) or low < best * (1 - 1e-9):
         return None  # no end, or a start given up on was lower than the answer
     return best
