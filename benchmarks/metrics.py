@@ -16,7 +16,7 @@ with the previous qhull-rebuild-per-round loop (`inradius_rebuild`, its old batc
 median of --runs runs, and the largest relative difference between the two.
 
     python benchmarks/metrics.py [--grasps 10000] [--runs 5] [--subset 300] [--per-fc 200]
-                                 [--exact-fc 20]
+                                 [--exact-fc 20] [--clock wall|cpu]
 """
 
 from __future__ import annotations
@@ -55,10 +55,16 @@ def baseline(batch):
                                                  0.5, 8) for o, gs in batch])
 
 
+#: the clock of every figure: wall time (perf_counter) or this process's CPU time
+#: (process_time, all its threads), which moves far less with the load on a shared machine
+CLOCKS = {"wall": time.perf_counter, "cpu": time.process_time}
+clock = CLOCKS["wall"]
+
+
 def timed(fn):
-    t = time.perf_counter()
+    t = clock()
     out = fn()
-    return time.perf_counter() - t, out
+    return clock() - t, out
 
 
 def fc_wrenches(batch, scores, limit: int):
@@ -122,7 +128,11 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--per-fc", type=int, default=200)
     ap.add_argument("--exact-fc", type=int, default=20)
+    ap.add_argument("--clock", choices=list(CLOCKS), default="wall",
+                    help="wall seconds or process CPU seconds (steadier on a loaded machine)")
     args = ap.parse_args()
+    global clock
+    clock = CLOCKS[args.clock]
     batch = make_batch(args.grasps, args.seed)
     n = sum(len(gs) for _, gs in batch)
     sets = {"FC + eps_l1": ScoreConfig(metrics=("l1",)),
@@ -149,7 +159,7 @@ def main() -> None:
               f"FC {np.mean(eps > 0):.1%}", flush=True)
     nfc = int((eps > 0).sum())
     print(f"\n{n} grasps over {len(batch)} objects ({nfc} FC), mu=0.5, m=8, "
-          f"{args.runs} runs (median):")
+          f"{args.runs} runs (median), {args.clock} clock:")
     for k, v in times.items():
         med = statistics.median(v)
         print(f"  {k:34s} {n / med:9.0f} grasps/s")
