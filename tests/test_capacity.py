@@ -235,3 +235,89 @@ def test_linf_capacity_minimum_is_eps_linf(lshape_fc, rng):
         t_min = direction_capacity(p, n, obj.center_mass, obj.rho, 0.5, -a[None], "linf",
                                    "linear", m)
         assert_arrays_close(t_min, eps[k:k + 1], rtol=1e-6)
+
+
+# ---- circular cones: the interior-point method against the column-generation reference ---
+@pytest.fixture(scope="module")
+def reference_cases(lshape_fc):
+    """(label, points, normals, com, rho, mu) on which the IPM is checked against the
+    reference: force-closure and non-force-closure random grasps, planner grasps (two
+    strategies, two mu), and degenerate contact sets (coplanar, repeated, mu = 0)."""
+    from harness.planners import PlanConfig, plan_grasps
+
+    obj, P, N = lshape_fc
+    cases = [("l_shape fc", p, n, obj.center_mass, obj.rho, 0.5) for p, n in zip(P[:2], N[:2],
+                                                                                 strict=True)]
+    s = obj.surface_samples(500)
+    rng = np.random.default_rng(11)
+    idx = np.array([rng.choice(len(s.points), 4, replace=False) for _ in range(40)])
+    fc = force_closure(s.points[idx], s.normals[idx], obj.center_mass, obj.rho, 0.5)
+    for k in np.flatnonzero(~fc)[:2]:
+        cases.append(("l_shape not fc", s.points[idx[k]], s.normals[idx[k]], obj.center_mass,
+                      obj.rho, 0.5))
+    for name, strategy, mu in (("cup", "uniform", 0.5), ("box", "near_cm", 0.176)):
+        o = load_object(name)
+        cfg = PlanConfig(strategy=strategy, samples=150, max_iterations=4, max_grasps=1,
+                         enumerate_limit=500, time_limit_s=60.0)
+        gs = plan_grasps(o, o.surface_samples(cfg.samples, cfg.sample_method, 0), cfg,
+                         np.random.default_rng(0))
+        assert len(gs) >= 1
+        cases.append((f"{name} {strategy}", gs.points[0], gs.normals[0], o.center_mass, o.rho,
+                      mu))
+    p, n = box_grasp()
+    hx = HALF[0]
+    face = np.array([[hx, .02, .01], [hx, -.02, .01], [hx, .02, -.01], [hx, -.02, -.01]])
+    cases += [("box mu 0", p, n, np.zeros(3), RHO, 0.0),
+              ("box mu 1e-3", p, n, np.zeros(3), RHO, 1e-3),
+              ("coplanar, one face", face, np.tile([1.0, 0.0, 0.0], (4, 1)), np.zeros(3), RHO,
+               0.5),
+              ("two repeated contacts", p[[0, 0, 2, 2]], n[[0, 0, 2, 2]], np.zeros(3), RHO, 0.5)]
+    return cases
+
+
+def _reference_directions(rng):
+    return np.vstack([AXES[[0, 6, 4, 11]], unit_dirs(rng, 2)])  # +-fx, +ty, -tz, 2 random
+
+
+def test_circular_ipm_equals_column_generation_reference(reference_cases, rng):
+    # The IPM's value lies in the reference's certified bracket and within 1e-6 of its
+    # value (both are lower ends of brackets: the reference's is 1e-6 wide, the IPM's 1e-8);
+    # the IPM certifies every direction itself (no fallback), capacity-0 directions included.
+    from harness.analytic.capacity import _circular_ipm
+
+    u = _reference_directions(rng)
+    zeros = 0
+    for label, p, n, com, rho, mu in reference_cases:
+        for model in ("l1", "linf"):
+            ref_lo, ref_hi = capacity_bracket(p, n, com, rho, mu, u, model, "circular",
+                                              method="column_generation")
+            lo, hi = capacity_bracket(p, n, com, rho, mu, u, model, "circular")
+            assert_finite(lo, hi)
+            assert np.all(lo >= 0) and np.all(hi >= lo), label
+            assert np.all(hi - lo <= 1e-10 + 1e-8 * lo), label
+            assert np.all(lo <= ref_hi * (1 + 1e-9) + 1e-12), label
+            assert np.all(ref_lo <= hi * (1 + 1e-9) + 1e-12), label
+            assert_arrays_close(lo, ref_lo, rtol=1e-6, atol=1e-9)
+            _, _, ok = _circular_ipm(p - com, -n / np.linalg.norm(n, axis=1, keepdims=True),
+                                     u, rho, mu, model, 1e-8)
+            assert ok.all(), label
+            zeros += int(np.sum(ref_lo == 0))
+            assert np.array_equal(lo == 0, ref_lo == 0), label
+    assert zeros >= 12  # the set covers directions a grasp cannot resist
+
+
+def test_circular_fallback_keeps_the_reference_value(monkeypatch, lshape_fc, rng):
+    # Directions the IPM leaves open (here: every one, by allowing 2 iterations) go to the
+    # column generation; the value is the reference's.
+    import harness.analytic.capacity as capacity
+
+    obj, P, N = lshape_fc
+    u = unit_dirs(rng, 3)
+    want = capacity_bracket(P[0], N[0], obj.center_mass, obj.rho, 0.5, u, "l1", "circular",
+                            method="column_generation")
+    monkeypatch.setattr(capacity, "IPM_MAX_ITERATIONS", 1)
+    got = capacity.capacity_bracket(P[0], N[0], obj.center_mass, obj.rho, 0.5, u, "l1",
+                                    "circular", rtol=1e-6)
+    assert_arrays_close(got[0], want[0], rtol=1e-12)
+    with pytest.raises(HarnessError, match="method"):
+        capacity_bracket(P[0], N[0], obj.center_mass, obj.rho, 0.5, u, method="simplex")

@@ -62,6 +62,7 @@ METHODS = ("ipm", "column_generation")  # circular cones: the fast solver and th
 IPM_RTOL = 1e-8  # the IPM's bracket width: ~1 iteration more than 1e-6 (superlinear end)
 IPM_MAX_ITERATIONS = 40  # measured: <= 16 on 60 random l_shape grasps x 24 directions
 IPM_STEP = 0.99  # fraction of the step to the cone boundary (CVXOPT's 0.99)
+IPM_RANK_TOL = 1e-9  # singular values of the equality rows below this (x |wrench|) are 0
 IPM_OFF_AXIS = 1e-10  # largest wrench component orthogonal to -u of an accepted primal point
 
 
@@ -380,8 +381,19 @@ def _circular_ipm(r: np.ndarray, n_in: np.ndarray, u: np.ndarray, rho: float, mu
     q = np.linalg.qr(u[:, :, None], mode="complete")[0][:, :, 1:]  # (D, 6, 5)
     nb = 1 if model == "l1" else 4
     n, m = nb + 12, 5 + nb
+    # The 5 rows "no wrench component orthogonal to u", E = Q' wrench, are dependent when
+    # the contacts span less than the wrench space (coplanar or repeated contacts, mu = 0):
+    # replace them by an orthonormal basis of E's row space (the same constraints, b = 0
+    # there) and zero rows, which the normal equations decouple (``pad``). E = U S V': the
+    # rows V_k' and the dual map T = Q U_k / S_k, so that E'^T y = wrench' T y and the
+    # dual point stays v = T y_eq - u with -u.v = 1.
+    uu, sv, vt = np.linalg.svd(np.swapaxes(q, 1, 2) @ wrench, full_matrices=False)
+    keep = sv > IPM_RANK_TOL * max(1.0, float(np.abs(wrench).max()))
+    tmap = q @ (uu * np.where(keep, 1.0 / np.where(keep, sv, 1.0), 0.0)[:, None, :])
     a_mat = np.zeros((d, m, n))
-    a_mat[:, :5, nb:] = np.swapaxes(q, 1, 2) @ wrench
+    a_mat[:, :5, nb:] = vt * keep[..., None]
+    pad = np.zeros((d, m, m))
+    pad[:, np.arange(5), np.arange(5)] = ~keep
     a_mat[:, 5 + np.arange(nb), np.arange(nb)] = 1.0  # slack + normal force(s) = 1
     a_mat[:, 5 + (np.zeros(4, int) if nb == 1 else np.arange(4)), nb + 3 * np.arange(4)] = 1.0
     a_t = np.swapaxes(a_mat, 1, 2).copy()
@@ -401,12 +413,12 @@ def _circular_ipm(r: np.ndarray, n_in: np.ndarray, u: np.ndarray, rho: float, mu
     x = np.tile(e, (d, 1))
     z = x.copy()
     y = np.zeros((d, m))
-    qa, ua, aa, at, ca = q, u, a_mat, a_t, c_vec
+    qa, ua, aa, at, ca, ta, pa = q, u, a_mat, a_t, c_vec, tmap, pad
     with np.errstate(all="ignore"):
         for _ in range(IPM_MAX_ITERATIONS + 1):
             # Upper bound: the support function at v = Q y_eq - u (-u.v = 1); on contact i,
             # k = wrench_i' v = (g.n_in, mu g.t1, mu g.t2), its value max(0, k0 + |k12|).
-            k = ((_mv(qa, y[:, :5]) - ua) @ wrench).reshape(-1, 4, 3)
+            k = ((_mv(ta, y[:, :5]) - ua) @ wrench).reshape(-1, 4, 3)
             per = np.maximum(0.0, k[..., 0] + np.sqrt(_dot(k[..., 1:], k[..., 1:])))
             h = per.max(axis=1) if nb == 1 else per.sum(axis=1)
             # Lower bound: the primal forces (inside their cones), budget rescaled to hold,
@@ -433,13 +445,16 @@ def _circular_ipm(r: np.ndarray, n_in: np.ndarray, u: np.ndarray, rho: float, mu
                 act = act[alive]
                 x, z, y = x[alive], z[alive], y[alive]
                 qa, ua, aa, at, ca = qa[alive], ua[alive], aa[alive], at[alive], ca[alive]
+                ta, pa = ta[alive], pa[alive]
             rp = b_vec - _mv(aa, x)
             rd = ca - _mv(at, y) - z
             w, wi, lam = _nt_scaling(x, z, nb)
             w2 = w @ w
             # Normal equations (A W)(A W)' dy = rhs through the QR factor of (A W)': the
-            # factor is as well conditioned as A W, the product twice as badly.
-            rfi = np.linalg.inv(np.linalg.qr(w @ at, mode="r"))  # (A W)(A W)' = R'R
+            # factor is as well conditioned as A W, the product twice as badly. The zero
+            # rows of A get a unit diagonal (their dy is then 0: their residual is 0).
+            rf = np.linalg.qr(np.concatenate([w @ at, pa], axis=1), mode="r")
+            rfi = np.linalg.inv(rf)  # (A W)(A W)' + pad = R'R
             rfit = np.swapaxes(rfi, 1, 2)
             gap = _dot(lam, lam) / degree
 
