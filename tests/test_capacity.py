@@ -321,3 +321,28 @@ def test_circular_fallback_keeps_the_reference_value(monkeypatch, lshape_fc, rng
     assert_arrays_close(got[0], want[0], rtol=1e-12)
     with pytest.raises(HarnessError, match="method"):
         capacity_bracket(P[0], N[0], obj.center_mass, obj.rho, 0.5, u, method="simplex")
+
+
+def test_circular_capacities_batch_equals_per_grasp_calls(lshape_fc, rng):
+    # One batch over grasps x directions x both models gives each grasp's own values (to
+    # the solver's certified 1e-8); a grasp with a non-finite contact gets 0, the others
+    # are unaffected; per-grasp directions (G, D, 6) are honoured.
+    from harness.analytic.capacity import circular_capacities
+
+    obj, P, N = lshape_fc
+    p, n = P[:4].copy(), N[:4].copy()
+    p[2, 1, 0] = np.nan
+    u = unit_dirs(rng, 12).reshape(4, 3, 6)
+    got = circular_capacities(p, n, obj.center_mass, obj.rho, 0.5, u)
+    for model in ("l1", "linf"):
+        assert got[model].shape == (4, 3)
+        assert_finite(got[model])
+        for g in range(4):
+            want = direction_capacity(p[g], n[g], obj.center_mass, obj.rho, 0.5, u[g], model,
+                                      "circular")
+            assert_arrays_close(got[model][g], want, rtol=3e-8, atol=1e-10)
+        assert np.all(got[model][2] == 0.0) and np.all(got[model][[0, 1, 3]] > 0)
+    with pytest.raises(HarnessError, match="model"):
+        circular_capacities(p, n, obj.center_mass, obj.rho, 0.5, u, models=("l2",))
+    with pytest.raises(HarnessError, match="directions"):
+        circular_capacities(p, n, obj.center_mass, obj.rho, 0.5, u[:2])

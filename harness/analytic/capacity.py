@@ -64,6 +64,7 @@ IPM_MAX_ITERATIONS = 40  # measured: <= 16 on 60 random l_shape grasps x 24 dire
 IPM_STEP = 0.99  # fraction of the step to the cone boundary (CVXOPT's 0.99)
 IPM_RANK_TOL = 1e-9  # singular values of the equality rows below this (x |wrench|) are 0
 IPM_OFF_AXIS = 1e-10  # largest wrench component orthogonal to -u of an accepted primal point
+IPM_REFINE_GAP = 1e-5  # refine the Newton step once the smallest gap falls below this
 
 
 def direction_capacity(points, normals, com, rho: float, mu: float, directions,
@@ -138,6 +139,72 @@ def capacity_bracket(points, normals, com, rho: float, mu: float, directions,
         bad = np.flatnonzero(~ok)
         lo[bad], hi[bad] = _circular(r, nrm, edges, u[bad], rho, mu, model, rtol)
     return lo, hi
+
+
+def circular_capacities(points, normals, com, rho: float, mu: float, directions,
+                        models: tuple[str, ...] = MODELS,
+                        rtol: float = IPM_RTOL) -> dict[str, np.ndarray]:
+    """Circular-cone capacities of G grasps x D directions x models in one IPM batch.
+
+    points, normals (G, 4, 3): contact points (m, object frame) and outward unit normals;
+    com (3,): wrench reference point (m); rho: torque scale (m); mu: Coulomb coefficient;
+    directions (D, 6) shared by every grasp, or (G, D, 6) per grasp (unit directions of
+    the rho-scaled wrench space, normalised here); models: any of "l1", "linf". Returns
+    {model: (G, D) float >= 0, never NaN}: the values of :func:`direction_capacity` with
+    ``cone="circular"`` (each certified to ``rtol``; one batch amortises the solver's
+    Python overhead over every problem, which dominates at these sizes). Grasps with
+    non-finite contacts get 0.
+    """
+    models = tuple(models)
+    for model in models:
+        if model not in MODELS:
+            raise HarnessError(f"model = {model!r} is unknown; allowed: {', '.join(MODELS)}")
+    mu = check_mu(mu)
+    rho = float(rho)
+    if not (np.isfinite(rho) and rho > 0):
+        raise HarnessError(f"rho = {rho} must be a finite length > 0 (m)")
+    pts = np.asarray(points, float)
+    nrm = np.asarray(normals, float)
+    if pts.ndim != 3 or pts.shape[1:] != (4, 3) or nrm.shape != pts.shape:
+        raise HarnessError(f"points and normals must be (G, 4, 3), got {pts.shape} and "
+                           f"{nrm.shape}")
+    g = len(pts)
+    u = np.asarray(directions, float)
+    if u.ndim == 2:
+        u = np.broadcast_to(u, (g, *u.shape))
+    if u.ndim != 3 or len(u) != g:
+        raise HarnessError(f"directions must be (D, 6) or (G, D, 6) with G = {g}, got "
+                           f"{np.shape(directions)}")
+    d = u.shape[1]
+    u = _unit_directions(u.reshape(-1, 6)).reshape(g, d, 6)
+    c = np.asarray(com, float).reshape(3)
+    out = {model: np.zeros((g, d)) for model in models}
+    nlen = np.linalg.norm(nrm, axis=2)
+    good = (np.isfinite(pts).all(axis=(1, 2)) & np.isfinite(nrm).all(axis=(1, 2))
+            & (nlen > 1e-12).all(axis=1) & bool(np.isfinite(c).all()))
+    idx = np.flatnonzero(good)
+    if not (len(idx) and d and models):
+        return out
+    n_in = -nrm[idx] / nlen[idx][..., None]
+    wrench = _circular_wrenches(pts[idx] - c, n_in, rho, mu)  # (G', 6, 12)
+    k = len(models)
+    # Problems ordered (model, grasp, direction).
+    wb = np.broadcast_to(wrench[None, :, None], (k, len(idx), d, 6, 12)).reshape(-1, 6, 12)
+    ub = np.broadcast_to(u[idx][None], (k, len(idx), d, 6)).reshape(-1, 6)
+    l1 = np.repeat(np.array([model == "l1" for model in models]), len(idx) * d)
+    lo, _, ok = _ipm(wb, ub, l1, float(rtol))
+    if not ok.all():  # safeguard: the reference method for what the IPM left open
+        flat = lo.reshape(k, len(idx), d)
+        for j, gi, di in zip(*np.nonzero(~ok.reshape(k, len(idx), d)), strict=True):
+            gg = idx[gi]
+            flat[j, gi, di] = capacity_bracket(pts[gg], nrm[gg], c, rho, mu, u[gg, di][None],
+                                               models[j], "circular", rtol=rtol,
+                                               method="column_generation")[0][0]
+        lo = flat.reshape(-1)
+    lo = lo.reshape(k, len(idx), d)
+    for j, model in enumerate(models):
+        out[model][idx] = lo[j]
+    return out
 
 
 def _unit_directions(directions) -> np.ndarray:
@@ -362,25 +429,48 @@ def _nt_scaling(x: np.ndarray, z: np.ndarray, nb: int) -> tuple[np.ndarray, np.n
     return w, wi, _mv(w, z)
 
 
-def _circular_ipm(r: np.ndarray, n_in: np.ndarray, u: np.ndarray, rho: float, mu: float,
-                  model: str, rtol: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Circular-cone capacity of D directions by the batched IPM (module docstring).
+def _circular_wrenches(r: np.ndarray, n_in: np.ndarray, rho: float, mu: float) -> np.ndarray:
+    """(G, 6, 12): wrench of s_i = (a_i, b_i, c_i) per contact, f_i = a n + mu (b t1 + c t2).
 
-    r (4, 3): lever arms p_i - c (m); n_in (4, 3): inward unit normals; u (D, 6) unit.
-    Returns (lo, hi, ok), each (D,): ``lo <= exact <= hi`` always (lo = 0, hi = inf where
-    nothing was certified); ok where ``hi - lo <= CIRCULAR_ATOL + rtol * lo``.
+    r (G, 4, 3): lever arms p_i - c (m); n_in (G, 4, 3): inward unit normals. Any tangent
+    basis does: the circular cone has no edges to turn.
     """
     from harness.analytic.friction import tangent_frames
 
+    t1, t2 = tangent_frames(n_in)
+    frame = np.stack([n_in, mu * t1, mu * t2], axis=-1)  # (G, 4, 3, 3): f_i = frame_i s_i
+    tau = np.cross(r[..., None], frame, axisa=-2, axisb=-2, axisc=-2) / rho
+    wrench = np.concatenate([frame, tau], axis=-2)  # (G, 4, 6, 3)
+    return np.swapaxes(wrench, 1, 2).reshape(len(r), 6, 12)
+
+
+def _circular_ipm(r: np.ndarray, n_in: np.ndarray, u: np.ndarray, rho: float, mu: float,
+                  model: str, rtol: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One grasp's circular-cone capacities of D directions (see :func:`_ipm`).
+
+    r (4, 3): lever arms p_i - c (m); n_in (4, 3): inward unit normals; u (D, 6) unit.
+    """
+    wrench = _circular_wrenches(r[None], n_in[None], rho, mu)
     d = len(u)
-    t1, t2 = tangent_frames(n_in)  # any tangent basis: the circular cone has no edges
-    frame = np.stack([n_in, mu * t1, mu * t2], axis=-1)  # (4, 3, 3): f_i = frame_i s_i
-    tau = np.cross(r[:, :, None], frame, axisa=1, axisb=1, axisc=1) / rho
-    wrench = np.concatenate([frame, tau], axis=1).transpose(1, 0, 2).reshape(6, 12)
-    # An orthonormal basis of u's orthogonal complement: the last 5 columns of a complete QR.
-    q = np.linalg.qr(u[:, :, None], mode="complete")[0][:, :, 1:]  # (D, 6, 5)
-    nb = 1 if model == "l1" else 4
+    return _ipm(np.broadcast_to(wrench, (d, 6, 12)), u, np.full(d, model == "l1"), rtol)
+
+
+def _ipm(wrench: np.ndarray, u: np.ndarray, l1: np.ndarray,
+         rtol: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Circular-cone capacities of B independent problems by the batched IPM (module doc).
+
+    wrench (B, 6, 12) from :func:`_circular_wrenches`; u (B, 6) unit directions; l1 (B,)
+    bool: the L1 budget (else Linf). Both budgets share one shape, four slacks: Linf
+    ``a_i + s_i = 1``; L1 ``sum_i a_i + s_0 = 1`` and ``s_k = 1`` for k = 1..3 (fixed
+    slacks that only pad the shape, so that one batch can hold both). Returns (lo, hi, ok),
+    each (B,): ``lo <= exact <= hi`` always (lo = 0, hi = inf where nothing was
+    certified); ok where ``hi - lo <= CIRCULAR_ATOL + rtol * lo``.
+    """
+    d = len(u)
+    nb = 4
     n, m = nb + 12, 5 + nb
+    # An orthonormal basis of u's orthogonal complement: the last 5 columns of a complete QR.
+    q = np.linalg.qr(u[:, :, None], mode="complete")[0][:, :, 1:]  # (B, 6, 5)
     # The 5 rows "no wrench component orthogonal to u", E = Q' wrench, are dependent when
     # the contacts span less than the wrench space (coplanar or repeated contacts, mu = 0):
     # replace them by an orthonormal basis of E's row space (the same constraints, b = 0
@@ -388,19 +478,23 @@ def _circular_ipm(r: np.ndarray, n_in: np.ndarray, u: np.ndarray, rho: float, mu
     # rows V_k' and the dual map T = Q U_k / S_k, so that E'^T y = wrench' T y and the
     # dual point stays v = T y_eq - u with -u.v = 1.
     uu, sv, vt = np.linalg.svd(np.swapaxes(q, 1, 2) @ wrench, full_matrices=False)
-    keep = sv > IPM_RANK_TOL * max(1.0, float(np.abs(wrench).max()))
+    scale = np.maximum(1.0, np.abs(wrench).max(axis=(1, 2)))
+    keep = sv > IPM_RANK_TOL * scale[:, None]
     tmap = q @ (uu * np.where(keep, 1.0 / np.where(keep, sv, 1.0), 0.0)[:, None, :])
     a_mat = np.zeros((d, m, n))
     a_mat[:, :5, nb:] = vt * keep[..., None]
     pad = np.zeros((d, m, m))
     pad[:, np.arange(5), np.arange(5)] = ~keep
     a_mat[:, 5 + np.arange(nb), np.arange(nb)] = 1.0  # slack + normal force(s) = 1
-    a_mat[:, 5 + (np.zeros(4, int) if nb == 1 else np.arange(4)), nb + 3 * np.arange(4)] = 1.0
+    normal = nb + 3 * np.arange(4)
+    i1, i8 = np.flatnonzero(l1)[:, None], np.flatnonzero(~l1)[:, None]
+    a_mat[i1, 5, normal[None]] = 1.0
+    a_mat[i8, 5 + np.arange(4)[None], normal[None]] = 1.0
     a_t = np.swapaxes(a_mat, 1, 2).copy()
     b_vec = np.zeros(m)
     b_vec[5:] = 1.0
     c_vec = np.zeros((d, n))
-    c_vec[:, nb:] = u @ wrench  # min c.x = max t, t = -u . (wrench s)
+    c_vec[:, nb:] = _mv(np.swapaxes(wrench, 1, 2), u)  # min c.x = max t, t = -u.(wrench s)
     e = np.zeros(n)
     e[:nb] = 1.0
     e[nb::3] = 1.0
@@ -408,24 +502,24 @@ def _circular_ipm(r: np.ndarray, n_in: np.ndarray, u: np.ndarray, rho: float, mu
     lo = np.zeros(d)
     hi = np.full(d, np.inf)
     ok = np.zeros(d, bool)
-    # Working arrays hold the directions still open (act); finished ones leave them.
+    # Working arrays hold the problems still open (act); finished ones leave them.
     act = np.arange(d)
     x = np.tile(e, (d, 1))
     z = x.copy()
     y = np.zeros((d, m))
-    qa, ua, aa, at, ca, ta, pa = q, u, a_mat, a_t, c_vec, tmap, pad
+    qa, ua, aa, at, ca, ta, pa, wa, la = q, u, a_mat, a_t, c_vec, tmap, pad, wrench, l1
     with np.errstate(all="ignore"):
         for _ in range(IPM_MAX_ITERATIONS + 1):
-            # Upper bound: the support function at v = Q y_eq - u (-u.v = 1); on contact i,
+            # Upper bound: the support function at v = T y_eq - u (-u.v = 1); on contact i,
             # k = wrench_i' v = (g.n_in, mu g.t1, mu g.t2), its value max(0, k0 + |k12|).
-            k = ((_mv(ta, y[:, :5]) - ua) @ wrench).reshape(-1, 4, 3)
+            k = (_mv(np.swapaxes(wa, 1, 2), _mv(ta, y[:, :5]) - ua)).reshape(-1, 4, 3)
             per = np.maximum(0.0, k[..., 0] + np.sqrt(_dot(k[..., 1:], k[..., 1:])))
-            h = per.max(axis=1) if nb == 1 else per.sum(axis=1)
+            h = np.where(la, per.max(axis=1), per.sum(axis=1))
             # Lower bound: the primal forces (inside their cones), budget rescaled to hold,
             # accepted where their wrench is along -u.
             sq = _soc(x, nb)
-            load = sq[..., 0].sum(axis=1) if nb == 1 else sq[..., 0].max(axis=1)
-            wr = (x[:, nb:] @ wrench.T) / np.maximum(load, 1.0)[:, None]
+            load = np.where(la, sq[..., 0].sum(axis=1), sq[..., 0].max(axis=1))
+            wr = _mv(wa, x[:, nb:]) / np.maximum(load, 1.0)[:, None]
             inside = (sq[..., 0] ** 2 >= _dot(sq[..., 1:], sq[..., 1:])).all(axis=1) \
                 & (sq[..., 0] >= 0).all(axis=1)
             off = _mv(np.swapaxes(qa, 1, 2), wr)
@@ -436,7 +530,7 @@ def _circular_ipm(r: np.ndarray, n_in: np.ndarray, u: np.ndarray, rho: float, mu
             lo[act], hi[act] = lo_a, hi_a
             fin = hi_a - lo_a <= CIRCULAR_ATOL + rtol * lo_a
             ok[act[fin]] = True
-            # A direction stops once certified, or when its iterates stop being finite.
+            # A problem stops once certified, or when its iterates stop being finite.
             alive = ~fin & np.isfinite(x).all(axis=1) & np.isfinite(z).all(axis=1) \
                 & np.isfinite(y).all(axis=1)
             if not alive.all():
@@ -445,7 +539,7 @@ def _circular_ipm(r: np.ndarray, n_in: np.ndarray, u: np.ndarray, rho: float, mu
                 act = act[alive]
                 x, z, y = x[alive], z[alive], y[alive]
                 qa, ua, aa, at, ca = qa[alive], ua[alive], aa[alive], at[alive], ca[alive]
-                ta, pa = ta[alive], pa[alive]
+                ta, pa, wa, la = ta[alive], pa[alive], wa[alive], la[alive]
             rp = b_vec - _mv(aa, x)
             rd = ca - _mv(at, y) - z
             w, wi, lam = _nt_scaling(x, z, nb)
@@ -457,6 +551,7 @@ def _circular_ipm(r: np.ndarray, n_in: np.ndarray, u: np.ndarray, rho: float, mu
             rfi = np.linalg.inv(rf)  # (A W)(A W)' + pad = R'R
             rfit = np.swapaxes(rfi, 1, 2)
             gap = _dot(lam, lam) / degree
+            refine = bool(gap.min() < IPM_REFINE_GAP)
 
             def newton(ep, ed, qv, aa=aa, at=at, w=w, w2=w2, rfi=rfi, rfit=rfit):
                 # A dx = ep, A'dy + dz = ed, W^-1 dx + W dz = qv, eliminated to dy.
@@ -465,14 +560,16 @@ def _circular_ipm(r: np.ndarray, n_in: np.ndarray, u: np.ndarray, rho: float, mu
                 dz = ed - _mv(at, dy)
                 return wq - _mv(w2, dz), dy, dz
 
-            def solve(rc, rp=rp, rd=rd, lam=lam, aa=aa, at=at, w=w, wi=wi, newton=newton):
+            def solve(rc, rp=rp, rd=rd, lam=lam, aa=aa, at=at, w=w, wi=wi, newton=newton,
+                      refine=refine):
                 qv = _jordan_divide(lam, rc, nb)
                 dx, dy, dz = newton(rp, rd, qv)
-                # One step of iterative refinement: near the optimum W's condition grows
-                # like 1 / gap and without it the primal residual grew (measured).
-                ex, ey, ez = newton(rp - _mv(aa, dx), rd - _mv(at, dy) - dz,
-                                    qv - _mv(wi, dx) - _mv(w, dz))
-                dx, dy, dz = dx + ex, dy + ey, dz + ez
+                if refine:
+                    # One step of iterative refinement: near the optimum W's condition grows
+                    # like 1 / gap and without it the primal residual grew (measured).
+                    ex, ey, ez = newton(rp - _mv(aa, dx), rd - _mv(at, dy) - dz,
+                                        qv - _mv(wi, dx) - _mv(w, dz))
+                    dx, dy, dz = dx + ex, dy + ey, dz + ez
                 return dx, dy, dz, _mv(wi, dx), _mv(w, dz)
 
             def step(lam, dxb, dzb):

@@ -1,0 +1,93 @@
+"""Circular-cone capacity benchmark (issue 9 item 6): the IPM vs the column-generation reference.
+
+Grasps: per object, the planner's (``uniform``, the shake benchmark's plan: force closure
+with eps_L1 >= 0.02) and random 4-sample grasps (force closure or not, so directions of
+capacity 0 are included). Directions: the 12 signed axes (what ``harness shake`` uses per
+grasp). For each model (l1, linf), in the same run on the same grasps x directions:
+
+* ms per grasp x direction of ``capacity_bracket(..., "circular")`` with
+  ``method="ipm"`` (default) and ``method="column_generation"`` (the reference, the code
+  before the IPM), median of R runs, and their ratio;
+* agreement: the largest |ipm - reference| / max(reference, 1e-9) and the number of
+  directions where the two certified brackets do not intersect (must be 0), of
+  capacity-0 directions, and of directions the IPM did not certify itself (the fallback).
+
+Target (issue 9 item 6): <= 1 ms per grasp x direction.
+
+    python benchmarks/capacity.py [--objects box,l_shape,cup] [--grasps 4] [--random 4]
+                                  [--runs 3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+
+def _grasps(obj, planned: int, random: int):
+    """(points, normals) lists: planner FC grasps, then random surface-sample grasps."""
+    from shake import _planned_fc
+    gs = _planned_fc(obj, planned)
+    out = [(gs.points[g], gs.normals[g]) for g in range(len(gs))]
+    s = obj.surface_samples(300)
+    rng = np.random.default_rng(0)
+    for _ in range(random):
+        idx = rng.choice(len(s.points), 4, replace=False)
+        out.append((s.points[idx], s.normals[idx]))
+    return out
+
+
+def main() -> None:
+    from harness.analytic.capacity import _circular_ipm, capacity_bracket
+    from harness.geometry.objects import load_object
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--objects", default="box,l_shape,cup")
+    ap.add_argument("--grasps", type=int, default=4, help="planner grasps per object")
+    ap.add_argument("--random", type=int, default=4, help="random grasps per object")
+    ap.add_argument("--runs", type=int, default=3)
+    args = ap.parse_args()
+    dirs = np.vstack([np.eye(6), -np.eye(6)])
+    mu = 0.5
+    cases = []
+    for name in args.objects.split(","):
+        obj = load_object(name)
+        cases += [(obj, p, n) for p, n in _grasps(obj, args.grasps, args.random)]
+    print(f"{len(cases)} grasps x {len(dirs)} directions, mu {mu}, objects {args.objects}")
+    for model in ("l1", "linf"):
+        times = {"ipm": [], "column_generation": []}
+        vals = {}
+        for _ in range(args.runs):
+            for method in times:
+                t0 = time.perf_counter()
+                vals[method] = [capacity_bracket(p, n, o.center_mass, o.rho, mu, dirs, model,
+                                                 "circular", method=method) for o, p, n in cases]
+                times[method].append((time.perf_counter() - t0) * 1e3
+                                     / (len(cases) * len(dirs)))
+        lo_i = np.concatenate([v[0] for v in vals["ipm"]])
+        hi_i = np.concatenate([v[1] for v in vals["ipm"]])
+        lo_r = np.concatenate([v[0] for v in vals["column_generation"]])
+        hi_r = np.concatenate([v[1] for v in vals["column_generation"]])
+        dev = np.max(np.abs(lo_i - lo_r) / np.maximum(lo_r, 1e-9))
+        apart = int(np.sum((lo_i > hi_r * (1 + 1e-9) + 1e-12)
+                           | (lo_r > hi_i * (1 + 1e-9) + 1e-12)))
+        open_ = sum(int((~_circular_ipm(p - o.center_mass, -n, dirs, o.rho, mu, model,
+                                        1e-8)[2]).sum()) for o, p, n in cases)
+        ti, tr = statistics.median(times["ipm"]), statistics.median(times["column_generation"])
+        print(f"{model}_circ: ipm {ti:.3f} ms per grasp x direction (runs "
+              f"{', '.join(f'{t:.3f}' for t in times['ipm'])}), column generation {tr:.3f} "
+              f"(runs {', '.join(f'{t:.3f}' for t in times['column_generation'])}): "
+              f"x{tr / ti:.1f}; max rel deviation {dev:.2e}, brackets apart {apart}, "
+              f"capacity-0 directions {int(np.sum(lo_r == 0))} (ipm {int(np.sum(lo_i == 0))}),"
+              f" left to the fallback {open_} of {len(lo_i)}")
+
+
+if __name__ == "__main__":
+    main()
