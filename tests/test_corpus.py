@@ -70,6 +70,9 @@ def _write_meshes(d: Path) -> None:
     trimesh.util.concatenate([a, b]).export(d / "two_bodies.stl")
     trimesh.creation.box(extents=(100, 60, 40)).export(d / "mm_box.stl")
     (d / "mesh.xyz").write_text("1 2 3\n")
+    trimesh.creation.box(extents=(0.1, 0.1, 1e-6)).export(d / "sheet.stl")  # passed before h7
+    small = trimesh.creation.box(extents=(1e-4, 1e-4, 1e-4))  # 0.1 mm: MuJoCo's inertia
+    small.export(d / "tiny.stl")
     (d / "a_folder.obj").mkdir()
 
 
@@ -105,6 +108,11 @@ def _write_csvs(d: Path) -> None:
     write_grasps(GraspSet(idx, pts * 1000, good.normals, object="box"), d / "millimetres.csv")
     write_grasps(GraspSet(idx, pts, -np.array(good.normals), object="box"), d / "inward.csv")
     (d / "grasps_folder.csv").mkdir()
+    (d / "no_grasps.csv").write_text(text.splitlines()[0] + "\n")  # what a failed plan writes
+    tiny = load_object(d / "tiny.stl")
+    ts = tiny.surface_samples(40, "facets")
+    write_grasps(GraspSet(idx[:1] % len(ts), ts.points[idx[:1] % len(ts)],
+                          ts.normals[idx[:1] % len(ts)], object="tiny"), d / "tiny.csv")
 
 
 TINY = """
@@ -141,6 +149,11 @@ def _write_configs(d: Path) -> None:
     foreign = d / "foreign_results"
     (foreign / "tasks").mkdir(parents=True)
     (foreign / "tasks" / "important.txt").write_text("keep me\n")
+    unfinished = d / "unfinished_results"  # an interrupted sweep: tasks, no merged tables
+    (unfinished / "tasks").mkdir(parents=True)
+    (unfinished / "sweep.json").write_text('{"format": 1, "config": "x", "state": "running", '
+                                           '"files": []}')
+    (unfinished / "tasks" / "box__uniform__mu0.5__r000.json").write_text("{}")
     broken = d / "broken_results"
     broken.mkdir()
     (broken / "config.toml").write_text("[sweep\n")
@@ -182,7 +195,8 @@ def _mesh_cases() -> list[Case]:
         ("flat.obj", ("zero volume", "solid")),
         ("two_bodies.stl", ("2 disjoint bodies", "allow_multibody")),
         ("mm_box.stl", ("millimetres", "--scale 0.001")),
-        ("mesh.xyz", ("empty", "triangle mesh")),  # trimesh reads .xyz as points only
+        ("mesh.xyz", ("no faces", "point cloud", "triangle mesh")),  # .xyz: points only
+        ("sheet.stl", ("sheet, not a solid", "2V/A")),
         ("a_folder.obj", ("is a folder",)),
         ("missing.obj", ("not found",)),
     ]:
@@ -232,6 +246,7 @@ def _csv_cases() -> list[Case]:
     for name, words, xfail in [
         ("id_fraction.csv", ("column grasp_id", "not an integer"), ""),
         ("off_surface.csv", ("from the surface",), ""),
+        ("no_grasps.csv", ("holds no grasps",), ""),  # said "use 0..-1" before h7
     ]:
         out.append(Case(f"scene-{name}", ("scene", "--object", "box", "--grasps",
                                           "{d}/" + name, "--index", "0", "--out", "{out}"),
@@ -309,6 +324,8 @@ def _sweep_cases() -> list[Case]:
         Case("report-missing-folder", ("report", "{d}/no_such_results"), ("no_such_results",)),
         Case("report-folder-without-tables", ("report", "{d}/broken_results"),
              ("no grasps.csv",)),
+        Case("report-unfinished-sweep", ("report", "{d}/unfinished_results"),
+             ("unfinished sweep", "1 task(s) done", "--resume")),
     ]
 
 
@@ -365,3 +382,17 @@ def test_good_inputs_pass(corpus: Path, tmp_path: Path):
                  "--out", str(out)], cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     assert out.is_file() and "Traceback" not in r.stderr
+
+
+def test_scene_mujoco_refuses_is_one_error_line(corpus: Path, tmp_path: Path):
+    # A 0.1 mm object: MuJoCo refuses its inertia. harness scene gave a traceback after
+    # writing the part files (h7); now the same one-line error as harness shake, after the
+    # size warning, and nothing written.
+    out = tmp_path / "scene"
+    r = run_cli(["scene", "--object", str(corpus / "tiny.stl"), "--grasps",
+                 str(corpus / "tiny.csv"), "--index", "0", "--out", str(out)], cwd=tmp_path)
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert "Traceback" not in r.stderr and r.returncode == 2, r.stderr
+    assert "outside hand-held sizes" in lines[0] and len(lines) == 2, r.stderr
+    assert lines[1].startswith("harness scene: error: ") and "inertia" in lines[1]
+    assert not out.exists()

@@ -450,10 +450,34 @@ def test_interpenetrating_pieces_are_warned_and_nested_shells_are_not():
     inner = trimesh.creation.icosphere(3, radius=0.045)
     inner.invert()
     ball = trimesh.util.concatenate([outer, inner])
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
+    with pytest.warns(MeshWarning, match="encloses cavities") as rec:
         hollow = mesh_from_arrays("hollow", ball.vertices, ball.faces)
+    assert not any("interpenetrating" in str(w.message) for w in rec)
     assert hollow.volume == pytest.approx(outer.volume - abs(inner.volume), rel=1e-9)
+
+
+def test_enclosed_cavity_is_not_sampled_and_its_contacts_are_refused():
+    import trimesh
+
+    from harness.core.errors import GraspSurfaceError
+    from harness.core.grasps import GraspSet
+    from harness.geometry.objects import check_grasps_on_surface
+    outer = trimesh.creation.icosphere(3, radius=0.05)
+    inner = trimesh.creation.icosphere(3, radius=0.045)
+    inner.invert()
+    ball = trimesh.util.concatenate([outer, inner])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        o = mesh_from_arrays("hollow", ball.vertices, ball.faces)
+    assert len(o.sampling_mesh.faces) == len(outer.faces)
+    for method in ("even", "facets", "random"):
+        r = np.linalg.norm(o.surface_samples(200, method, 0).points, axis=1)
+        assert r.min() > 0.048  # the outer wall only (the facets' flat centres sit inside)
+    # four contacts on the inner wall with its normals (towards the centre): refused
+    d = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, 0, 1]], dtype=float)
+    g = GraspSet(np.full((1, 4), -1), (0.045 * d)[None], (-d)[None], object="hollow")
+    with pytest.raises(GraspSurfaceError, match="from the surface"):
+        check_grasps_on_surface(o, g)
 
 
 @pytest.mark.parametrize("thickness", [1e-10, 1e-6])
@@ -489,3 +513,22 @@ def test_objects_command_describes_a_mesh_file(tmp_path, capsys):
     rows = {line.split()[0]: line.split()[1:] for line in out.splitlines()[1:]}
     assert [float(x) for x in rows["mass_kg"]] == pytest.approx([0.16, 0.24])  # 1000 kg/m^3
     assert "mesh (watertight)" in out
+
+
+def test_simplified_sampling_copy_is_cached_and_verified(monkeypatch, tmp_path):
+    import harness.geometry.objects as objects
+    monkeypatch.setenv("HARNESS_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(objects, "MAX_SAMPLING_FACES", 1000)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        first = load_object("sphere").sampling_mesh
+        files = list((tmp_path / "sampling").glob("*.npz"))
+        assert len(files) == 1
+        again = load_object("sphere").sampling_mesh  # a new object: read from the file
+        assert_arrays_close(np.asarray(again.vertices), np.asarray(first.vertices), atol=0)
+        assert (np.asarray(again.faces) == np.asarray(first.faces)).all()
+        files[0].write_bytes(b"garbage")  # an untrustworthy file is recomputed
+        third = load_object("sphere").sampling_mesh
+    assert len(third.faces) == len(first.faces) <= 1000
+    r = np.linalg.norm(np.asarray(third.vertices), axis=1)
+    assert_arrays_close(r, np.full(len(r), 0.04), atol=2e-3)  # still the sphere

@@ -32,11 +32,18 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
 
+    shown: set[str] = set()
+
     def show(message, category, filename, lineno, file=None, line=None):
         # The harness's own warnings (mesh repaired, CoACD volume off, ...) as one line
-        # each; anything else keeps Python's format.
+        # each, each text once per command: an object is loaded by the config check and
+        # by every task, and a sweep of 2 tasks printed the same repair 5 times.
+        # Anything else keeps Python's format.
         if issubclass(category, HarnessWarning):
-            print(f"harness {args.command}: warning: {message}", file=sys.stderr)
+            text = f"harness {args.command}: warning: {message}"
+            if text not in shown:
+                shown.add(text)
+                print(text, file=sys.stderr)
         else:
             default_show(message, category, filename, lineno, file, line)
 
@@ -48,10 +55,16 @@ def main(argv: list[str] | None = None) -> int:
             raise ConfigError(f"--seed {seed}: a seed is an integer 0 <= seed < 2**63")
         return int(args.handler(args) or 0)
     except HarnessError as exc:
-        print(f"harness {args.command}: error: {exc}", file=sys.stderr)
+        # One line: some messages quote a library's multi-line text (MuJoCo's compiler).
+        text = " ".join(line.strip() for line in str(exc).splitlines() if line.strip())
+        print(f"harness {args.command}: error: {text}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print(f"harness {args.command}: interrupted", file=sys.stderr)
+        hint = ("; finished tasks are kept: run the same command with --resume to "
+                "continue" if args.command == "run" and not getattr(args, "resume", False)
+                else "; finished tasks are kept: run it again to continue"
+                if args.command == "run" else "")
+        print(f"harness {args.command}: interrupted{hint}", file=sys.stderr)
         return 130
     finally:
         warnings.showwarning = default_show

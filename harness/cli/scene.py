@@ -33,7 +33,7 @@ def run(args) -> int:
     from harness.experiment import pipeline
     from harness.geometry.decomposition import CoacdParams, decompose
     from harness.geometry.objects import load_object
-    from harness.sim.scene import SceneConfig, export_scene
+    from harness.sim.scene import SceneConfig, build_scene, export_scene
     from harness.sim.shake import ShakeConfig
 
     kw = {k: v for k, v in (("density", args.density), ("mu", args.mu)) if v is not None}
@@ -49,7 +49,19 @@ def run(args) -> int:
             break
     obj = load_object(args.object, scale=args.scale, density=scene.density)
     _, grasps, _ = pipeline.load_grasp_table(args.grasps, obj)
+    if len(grasps) == 0:
+        raise OutputError(f"--grasps {args.grasps} holds no grasps (did harness plan find "
+                          "none? a longer --time-limit or more --samples may)")
+    if not 0 <= args.index < len(grasps):
+        raise OutputError(f"--index {args.index} is out of range: {args.grasps} has "
+                          f"{len(grasps)} grasps (rows 0..{len(grasps) - 1})")
+    parts = decompose(obj, CoacdParams())
+    # Compile once before writing anything: a scene MuJoCo refuses (a sub-millimetre
+    # object's inertia) is then the same one-line error as in harness shake, not a
+    # traceback after the part files were written.
+    build_scene(obj, grasps.points[args.index], grasps.normals[args.index], scene,
+                shake.grip_force_n, decomposition=parts)
     path = export_scene(obj, grasps, args.index, out, scene, shake.grip_force_n,
-                        decomposition=decompose(obj, CoacdParams()))
+                        decomposition=parts)
     print(f"wrote {path}; view with: python -m mujoco.viewer --mjcf {path}")
     return 0

@@ -105,6 +105,8 @@ class ObjectModel:
     warnings: tuple[str, ...] = ()
     _mass_mesh: object = field(default=None, repr=False)
     _hull_mass: bool = field(default=False, repr=False)  # _mass_mesh is the convex hull
+    # Faces of the enclosed cavities (inward-facing closed shells), left out of sampling_mesh.
+    _cavity_faces: object = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.density) and self.density > 0):
@@ -176,16 +178,55 @@ class ObjectModel:
 
         ``mesh`` itself up to :data:`MAX_SAMPLING_FACES` faces, else a copy decimated to
         that many (quadric error, fast-simplification); ``warnings`` says so at load.
+        Enclosed cavities (a hollow ball's inner wall) are left out: no fingertip reaches
+        them, and a grasp planned on them scored force closure (issue h7).
         """
-        if self.face_count <= MAX_SAMPLING_FACES:
-            return self.mesh
+        mesh = self.mesh
+        if self._cavity_faces is not None and len(self._cavity_faces):
+            keep = np.ones(len(mesh.faces), dtype=bool)
+            keep[np.asarray(self._cavity_faces)] = False
+            mesh = mesh.submesh([np.flatnonzero(keep)], append=True)
+        if len(mesh.faces) <= MAX_SAMPLING_FACES:
+            return mesh
+        # The decimation costs seconds to a minute (38 s for 204 800 faces on a loaded
+        # 2-core machine) and plan, score, shake and every sweep task need the same copy:
+        # kept in the one on-disk cache (harness.core.cache), keyed by the mesh content.
+        import sys
+
+        import trimesh
+
+        from harness.core.cache import ArrayCache
+        cache = ArrayCache("sampling", 1)
+        cavities = np.asarray(self._cavity_faces if self._cavity_faces is not None else [])
+        key = cache.key(mesh=self.mesh_hash, faces=MAX_SAMPLING_FACES,
+                        cavities=hashlib.sha1(cavities.astype(np.int64).tobytes()).hexdigest())
+        lo, hi = self.bounds
+        pad = 0.01 * float(np.max(self.extents))
+
+        def check(z):
+            v, f = z["vertices"], z["faces"]
+            if v.ndim != 2 or v.shape[1] != 3 or not np.all(np.isfinite(v)):
+                raise ValueError("vertices are not finite (n, 3)")
+            if np.any(v < lo - pad) or np.any(v > hi + pad):
+                raise ValueError("vertices outside the mesh's bounds")
+            if f.ndim != 2 or f.shape[1] != 3 or f.min() < 0 or f.max() >= len(v):
+                raise ValueError("faces do not index the vertices")
+
+        z = cache.load(key, check=check)
+        if z is not None:
+            return trimesh.Trimesh(z["vertices"], z["faces"], process=False)
+        print(f"harness: simplifying {self.name!r} ({len(mesh.faces)} faces -> "
+              f"{MAX_SAMPLING_FACES}) for surface samples; cached for later runs",
+              file=sys.stderr, flush=True)
         try:
-            out = self.mesh.simplify_quadric_decimation(face_count=MAX_SAMPLING_FACES)
+            out = mesh.simplify_quadric_decimation(face_count=MAX_SAMPLING_FACES)
         except Exception as exc:  # fast-simplification missing or failed
             raise MeshError(f"mesh {self.name!r} has {self.face_count} faces and could not "
                             f"be simplified to {MAX_SAMPLING_FACES} ({exc}); install "
                             "fast-simplification or simplify the mesh yourself") from exc
         out.fix_normals()
+        cache.save(key, {"vertices": np.asarray(out.vertices, dtype=float),
+                         "faces": np.asarray(out.faces, dtype=np.int64)})
         return out
 
     @functools.cached_property
@@ -222,7 +263,7 @@ class ObjectModel:
         if float(density) == self.density:
             return self
         return ObjectModel(self.name, self.mesh, float(density), self.source, self.warnings,
-                           self._mass_mesh, self._hull_mass)
+                           self._mass_mesh, self._hull_mass, self._cavity_faces)
 
     def describe(self) -> dict[str, object]:
         """One row for `harness objects`."""
@@ -353,6 +394,9 @@ def _read_mesh(path: Path):
     import trimesh
     if path.is_dir():
         raise MeshError(f"mesh path {path} is a folder; give a mesh file (OBJ, STL or PLY)")
+    if path.stat().st_size == 0:  # PLY's reader said "Not a ply file!"
+        raise MeshFormatError(f"mesh file {path} is empty (0 bytes); export the mesh again "
+                              "as OBJ, STL or PLY")
     try:
         # NaN vertices make trimesh's face normals warn; the refusal below says it in one line.
         with np.errstate(all="ignore"), _warnings.catch_warnings():
@@ -404,6 +448,11 @@ def mesh_from_arrays(name: str, vertices, faces, scale: float = 1.0,
 def _validated(name: str, mesh, scale: float, density: float, source: str,
                allow_multibody: bool = False) -> ObjectModel:
     import trimesh
+    if len(mesh.vertices) > 0 and len(mesh.faces) == 0:
+        raise MeshFormatError(f"mesh {name!r} has {len(mesh.vertices)} vertices and no faces "
+                              "(a point cloud, not a surface); reconstruct a triangle mesh "
+                              "(e.g. Poisson or ball pivoting in MeshLab or Open3D) and save "
+                              "it as OBJ, STL or PLY")
     if len(mesh.vertices) == 0 or len(mesh.faces) == 0:
         raise MeshError(f"mesh {name!r} is empty (no vertices or faces); use a triangle mesh "
                         "in OBJ, STL or PLY format")
@@ -454,8 +503,8 @@ def _validated(name: str, mesh, scale: float, density: float, source: str,
                     f"are apart)")
             if not allow_multibody:
                 raise MultiBodyError(f"{what}; a grasp holds one rigid object: keep one body "
-                                     "(e.g. trimesh's mesh.split()) or pass "
-                                     "allow_multibody=True to load_object")
+                                     "in the file (e.g. one of trimesh's mesh.split()), or in "
+                                     "Python pass allow_multibody=True to load_object")
             warnings.append(f"{what}: treated as one rigid object (allow_multibody=True)")
         mass_mesh, hull_mass = mesh, False
         if not mesh.is_watertight and closed is not None:
@@ -483,6 +532,11 @@ def _validated(name: str, mesh, scale: float, density: float, source: str,
                                     f"(< {MIN_THICKNESS_REL:g} of its size); a grasp needs a "
                                     "solid object (give the sheet a thickness)")
             raise flat
+    cavities = _cavity_faces(mesh) if mass_mesh is mesh else None
+    if cavities is not None and len(cavities):
+        warnings.append(f"mesh {name!r} encloses cavities ({len(cavities)} inward-facing "
+                        "faces): they count in the mass (hollow) but are not sampled for "
+                        "contacts (no fingertip reaches them)")
     size = float(np.max(ext))
     if not HAND_SIZE_M[0] <= size <= HAND_SIZE_M[1]:
         hint = ("if the file is already in metres, drop the scale" if scale < 1.0 else
@@ -500,7 +554,7 @@ def _validated(name: str, mesh, scale: float, density: float, source: str,
         _warnings.warn(w, MeshWarning, stacklevel=3)
     return ObjectModel(name=name, mesh=mesh, density=float(density), source=source,
                        warnings=tuple(warnings), _mass_mesh=mass_mesh,
-                       _hull_mass=hull_mass)
+                       _hull_mass=hull_mass, _cavity_faces=cavities)
 
 
 def _disjoint_bodies(mesh) -> int:
@@ -523,6 +577,20 @@ def _disjoint_bodies(mesh) -> int:
                    & (lo[None, :, :] <= hi[:, None, :] + gap), axis=2)
     from scipy.sparse.csgraph import connected_components
     return int(connected_components(touch, directed=False)[0])
+
+
+def _cavity_faces(mesh) -> np.ndarray:
+    """Faces of the closed shells of a watertight, outward-oriented mesh that enclose
+    negative volume: cavities (their normals point into the hollow)."""
+    import trimesh
+    if mesh.body_count <= 1 or not mesh.is_watertight:
+        return np.zeros(0, dtype=np.int64)
+    labels = trimesh.graph.connected_component_labels(mesh.face_adjacency,
+                                                      node_count=len(mesh.faces))
+    tri = np.asarray(mesh.triangles, dtype=float) - mesh.bounds.mean(axis=0)
+    signed = np.einsum("fi,fi->f", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])) / 6.0
+    vol = np.bincount(labels, weights=signed)
+    return np.flatnonzero(vol[labels] < 0).astype(np.int64)
 
 
 def _interpenetrating_pairs(mesh, max_work: int = 20_000_000) -> int:
