@@ -8,6 +8,10 @@ grasp). For each model (l1, linf), in the same run on the same grasps x directio
 * ms per grasp x direction of ``capacity_bracket(..., "circular")`` with
   ``method="ipm"`` (default) and ``method="column_generation"`` (the reference, the code
   before the IPM), median of R runs, and their ratio;
+* the same with :func:`harness.analytic.capacity.circular_capacities`: one call per object
+  for all its grasps x directions x both models (ms per grasp x direction x model);
+* CPU ms of this process beside the wall-clock ones (a loaded shared machine inflates the
+  wall clock, not the CPU time);
 * agreement: the largest |ipm - reference| / max(reference, 1e-9) and the number of
   directions where the two certified brackets do not intersect (must be 0), of
   capacity-0 directions, and of directions the IPM did not certify itself (the fallback).
@@ -45,7 +49,7 @@ def _grasps(obj, planned: int, random: int):
 
 
 def main() -> None:
-    from harness.analytic.capacity import _circular_ipm, capacity_bracket
+    from harness.analytic.capacity import _circular_ipm, capacity_bracket, circular_capacities
     from harness.geometry.objects import load_object
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -61,16 +65,18 @@ def main() -> None:
         obj = load_object(name)
         cases += [(obj, p, n) for p, n in _grasps(obj, args.grasps, args.random)]
     print(f"{len(cases)} grasps x {len(dirs)} directions, mu {mu}, objects {args.objects}")
+    per = len(cases) * len(dirs)
     for model in ("l1", "linf"):
         times = {"ipm": [], "column_generation": []}
+        cpu = {"ipm": [], "column_generation": []}
         vals = {}
         for _ in range(args.runs):
             for method in times:
-                t0 = time.perf_counter()
+                t0, c0 = time.perf_counter(), time.process_time()
                 vals[method] = [capacity_bracket(p, n, o.center_mass, o.rho, mu, dirs, model,
                                                  "circular", method=method) for o, p, n in cases]
-                times[method].append((time.perf_counter() - t0) * 1e3
-                                     / (len(cases) * len(dirs)))
+                times[method].append((time.perf_counter() - t0) * 1e3 / per)
+                cpu[method].append((time.process_time() - c0) * 1e3 / per)
         lo_i = np.concatenate([v[0] for v in vals["ipm"]])
         hi_i = np.concatenate([v[1] for v in vals["ipm"]])
         lo_r = np.concatenate([v[0] for v in vals["column_generation"]])
@@ -81,13 +87,37 @@ def main() -> None:
         open_ = sum(int((~_circular_ipm(p - o.center_mass, -n, dirs, o.rho, mu, model,
                                         1e-8)[2]).sum()) for o, p, n in cases)
         ti, tr = statistics.median(times["ipm"]), statistics.median(times["column_generation"])
+        ci, cr = statistics.median(cpu["ipm"]), statistics.median(cpu["column_generation"])
         print(f"{model}_circ: ipm {ti:.3f} ms per grasp x direction (runs "
-              f"{', '.join(f'{t:.3f}' for t in times['ipm'])}), column generation {tr:.3f} "
-              f"(runs {', '.join(f'{t:.3f}' for t in times['column_generation'])}): "
-              f"x{tr / ti:.1f}; max rel deviation {dev:.2e}, brackets apart {apart}, "
-              f"capacity-0 directions {int(np.sum(lo_r == 0))} (ipm {int(np.sum(lo_i == 0))}),"
-              f" left to the fallback {open_} of {len(lo_i)}")
-
+              f"{', '.join(f'{t:.3f}' for t in times['ipm'])}; {ci:.3f} CPU ms), column "
+              f"generation {tr:.3f} (runs "
+              f"{', '.join(f'{t:.3f}' for t in times['column_generation'])}; {cr:.3f} CPU "
+              f"ms): x{tr / ti:.1f} (CPU x{cr / ci:.1f}); max rel deviation {dev:.2e}, "
+              f"brackets apart {apart}, capacity-0 directions {int(np.sum(lo_r == 0))} "
+              f"(ipm {int(np.sum(lo_i == 0))}), left to the fallback {open_} of {len(lo_i)}")
+    objs = {}
+    for o, p, n in cases:
+        objs.setdefault(o.name, (o, [], []))
+        objs[o.name][1].append(p)
+        objs[o.name][2].append(n)
+    bt, bc, dev = [], [], 0.0
+    for _ in range(args.runs):
+        t0, c0 = time.perf_counter(), time.process_time()
+        got = {name: circular_capacities(np.array(P), np.array(N), o.center_mass, o.rho, mu,
+                                         dirs) for name, (o, P, N) in objs.items()}
+        bt.append((time.perf_counter() - t0) * 1e3 / (2 * per))
+        bc.append((time.process_time() - c0) * 1e3 / (2 * per))
+    for name, (o, P, N) in objs.items():
+        for g in range(len(P)):
+            for model in ("l1", "linf"):
+                ref = capacity_bracket(P[g], N[g], o.center_mass, o.rho, mu, dirs, model,
+                                       "circular", method="column_generation")[0]
+                dev = max(dev, float(np.max(np.abs(got[name][model][g] - ref)
+                                            / np.maximum(ref, 1e-9))))
+    print(f"circular_capacities (one call per object: grasps x 12 directions x l1, linf): "
+          f"{statistics.median(bt):.3f} ms per grasp x direction x model (runs "
+          f"{', '.join(f'{t:.3f}' for t in bt)}; {statistics.median(bc):.3f} CPU ms); max rel "
+          f"deviation from column generation {dev:.2e}")
 
 if __name__ == "__main__":
     main()

@@ -25,13 +25,17 @@ radius epsilon and touches it at its closest facet, ``min_u capacity_l1(u) = eps
   Solved for all directions at once by a batched primal-dual interior-point method with
   Nesterov-Todd scaling and Mehrotra's predictor-corrector (the cone-LP algorithm of CVXOPT:
   Vandenberghe 2010, "The CVXOPT linear and quadratic cone program solvers", sections 2-4;
-  Andersen, Roos & Terlaky 2003), ~10 iterations of 6x6 / 9x9 normal equations, solved by
-  a QR factor of the scaled constraint matrix with one step of iterative refinement. Each
+  Andersen, Roos & Terlaky 2003), ~10 iterations of 9x9 normal equations (both budgets
+  with four slacks: L1's three extra ones are fixed at 1, so one batch holds both models),
+  solved by a QR factor of the scaled constraint matrix, with one step of iterative
+  refinement near the optimum. :func:`circular_capacities` batches grasps x directions x
+  models in one call (the solver's cost is Python overhead per iteration, not size). Each
   direction stops on a certified bracket: ``lo`` = the value of the current primal point
   (inside its cones, budget rescaled to hold exactly; accepted where its wrench is along
-  -u to 1e-10), ``hi = h(v)`` with ``v = Q y - u`` built from the equality rows' dual
-  (``-u.v = 1``), where h is the GWS support function, closed form for circular cones
-  (ALGORITHMS.md): per contact ``max(0, g.n_in + mu |g_tan|)``,
+  -u to 1e-10), ``hi = h(v)`` with ``v = T y - u`` built from the equality rows' dual
+  (``-u.v = 1``; dependent equality rows, e.g. coplanar contacts or mu = 0, are replaced
+  by an orthonormal basis of their row space first), where h is the GWS support function,
+  closed form for circular cones (ALGORITHMS.md): per contact ``max(0, g.n_in + mu |g_tan|)``,
   ``g = v_f + (v_t x (p_i - c)) / rho``, maxed over contacts for L1, summed for Linf
   (weak duality: any point t(-u) of the GWS has ``t = t(-u).v <= h(v)``, whatever v).
   A direction whose bracket has not closed after IPM_MAX_ITERATIONS (not seen on the
