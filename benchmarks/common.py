@@ -85,6 +85,9 @@ def main(argv=None) -> int:
     ap.add_argument("--plan-time", type=float, default=15.0,
                     help="planner budget per object, s")
     ap.add_argument("--strategy", default="uniform", help="concurrent-point strategy")
+    ap.add_argument("--iterations", type=int, default=0,
+                    help="deterministic budget: concurrent points per object (0 = the "
+                         "time budget alone; with it --plan-time is only a cap)")
     ap.add_argument("--samples", type=int, default=800, help="surface samples per object")
     ap.add_argument("--max-members", type=int, default=32)
     ap.add_argument("--configs", type=int, default=3, help="configurations shaken")
@@ -102,7 +105,8 @@ def main(argv=None) -> int:
     mu = 0.6
     search = CommonConfig(mu=mu, q_min=0.1, distance_tol=0.05)
     plan = PlanConfig(strategy=args.strategy, mu=mu, samples=args.samples,
-                      time_limit_s=args.plan_time, max_members=args.max_members)
+                      time_limit_s=args.plan_time, max_members=args.max_members,
+                      max_iterations=args.iterations or None)
     task = CommonTaskConfig(grasps_per_object=args.grasps, validate_configs=args.configs)
     objects = [load_object(n) for n in OBJECTS]
     print(f"objects {', '.join(OBJECTS)}; extents (m): "
@@ -110,9 +114,11 @@ def main(argv=None) -> int:
     print(f"4 fingers, {args.samples} surface samples, mu {mu}, Q0 {search.q_min}, "
           f"distances +-{100 * search.distance_tol:g} %, angles "
           f"{np.degrees(search.angle_tol_rad):.1f} deg, {args.grasps} grasps per object "
-          f"({args.strategy}, {args.plan_time:g} s each, {args.max_members} members per point)")
+          f"({args.strategy}, {args.plan_time:g} s each"
+          + (f", {args.iterations} concurrent points" if args.iterations else "")
+          + f", {args.max_members} members per point)")
     t0 = time.perf_counter()
-    sets, _, plan_times = feasible_sets(objects, plan, task)
+    sets, planned, plan_times = feasible_sets(objects, plan, task)
     t_plan = time.perf_counter() - t0
     outcome = run_common(objects, plan, search, task, sets=sets,
                          progress=lambda s: print("  " + s, file=sys.stderr))
@@ -124,9 +130,13 @@ def main(argv=None) -> int:
         n = o.name
         print(f"  {n:10s} {st['grasps_' + n]:7d} / {st['scored_' + n]:6d} / "
               f"{st['feasible_' + n]:6d}   plan {plan_times[n]:.1f} s")
-    levels = ", ".join(f"{lv} objects {st.get(f'anchors_level_{lv}', 0)}"
-                       for lv in range(len(objects), 1, -1))
-    print(f"join pairs {st['pairs']}; anchors whose tolerance matches reach: {levels}")
+    print("  planner: concurrent points / stopped by: " + "; ".join(
+        f"{o.name} {g.stats.get('candidates')} / {g.stats.get('stopped_by')}"
+        for o, g in zip(objects, planned, strict=True)))
+    levels = ", ".join(f"{lv} objects {st[f'anchors_level_{lv}']}"
+                       for lv in range(len(objects), 1, -1) if f"anchors_level_{lv}" in st)
+    print(f"joins: {st['joins']} (pairs {st['pairs']}); anchors whose tolerance matches "
+          f"reach: {levels}")
     print(f"levels evaluated (scored lazily) {st['levels_evaluated']}; configurations with "
           f"feasible matches on >= 2 objects {st['configurations']}; common to all four: "
           f"{st['common']}")
@@ -138,7 +148,8 @@ def main(argv=None) -> int:
                           for c in r.cover))
     tm = outcome.timings
     print(f"time: plan {t_plan:.1f} s, search {tm['search_s']:.1f} s (features "
-          f"{st['time_features_s']:.1f}, join {st['time_join_s']:.1f}, scoring and cover "
+          f"{st['time_features_s']:.1f}, joins and level-{len(objects)} scoring "
+          f"{st['time_join_s']:.1f}, lower levels and cover "
           f"{st['time_s'] - st['time_join_s'] - st['time_features_s']:.1f}), pose+best "
           f"{tm['pose_s']:.1f} s, shake {tm.get('shake_s', 0):.1f} s; total {total:.1f} s "
           f"(target < 600 s; seed 001: ~32 h for 3 fingers and ~250 points)")
