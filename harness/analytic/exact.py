@@ -12,8 +12,12 @@ form (ALGORITHMS.md)::
 
 The L1 GWS is conv(U disks): ``h(u) = max_i h_i(u)``; the Linf GWS is the Minkowski sum of
 conv({0} U disk_i): ``h(u) = sum_i max(0, h_i(u))``. eps = min over unit u of h(u) when the
-origin is interior, computed by :func:`harness.analytic.hull.inradius` to a certified
-relative gap. No polygon is involved, so the value does not depend on how one is turned.
+origin is interior. L1: an active-set Newton method on the KKT system of that minimum
+(:func:`eps_l1_newton`, from the inscribed polygon hull's candidate facets; each contact
+touches the nearest face at one rim point, along its whole disk, or not at all), with the
+cutting planes of :func:`harness.analytic.hull.inradius` (certified relative gap) wherever
+it does not answer; Linf: the cutting planes. No polygon enters the value, so it does not
+depend on how one is turned. docs/metrics.md has the method, its guards and checks.
 """
 
 from __future__ import annotations
