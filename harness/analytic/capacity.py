@@ -136,8 +136,8 @@ def capacity_bracket(points, normals, com, rho: float, mu: float, directions,
         return lo, lo.copy()
     if method == "column_generation":
         return _circular(r, nrm, edges, u, rho, mu, model,
-                         CIRCULAR_RTOL if rtol is None else float(rtol))
-    rtol = IPM_RTOL if rtol is None else float(rtol)
+                         _check_rtol(CIRCULAR_RTOL if rtol is None else rtol))
+    rtol = _check_rtol(IPM_RTOL if rtol is None else rtol)
     lo, hi, ok = _circular_ipm(r, -nrm, u, rho, mu, model, rtol)
     if not ok.all():  # safeguard: the reference method for what the IPM left open
         bad = np.flatnonzero(~ok)
@@ -159,6 +159,7 @@ def circular_capacities(points, normals, com, rho: float, mu: float, directions,
     Python overhead over every problem, which dominates at these sizes). Grasps with
     non-finite contacts get 0.
     """
+    rtol = _check_rtol(rtol)
     models = tuple(models)
     for model in models:
         if model not in MODELS:
@@ -196,7 +197,7 @@ def circular_capacities(points, normals, com, rho: float, mu: float, directions,
     wb = np.broadcast_to(wrench[None, :, None], (k, len(idx), d, 6, 12)).reshape(-1, 6, 12)
     ub = np.broadcast_to(u[idx][None], (k, len(idx), d, 6)).reshape(-1, 6)
     l1 = np.repeat(np.array([model == "l1" for model in models]), len(idx) * d)
-    lo, _, ok = _ipm(wb, ub, l1, float(rtol))
+    lo, _, ok = _ipm(wb, ub, l1, rtol)
     if not ok.all():  # safeguard: the reference method for what the IPM left open
         flat = lo.reshape(k, len(idx), d)
         for j, gi, di in zip(*np.nonzero(~ok.reshape(k, len(idx), d)), strict=True):
@@ -209,6 +210,13 @@ def circular_capacities(points, normals, com, rho: float, mu: float, directions,
     for j, model in enumerate(models):
         out[model][idx] = lo[j]
     return out
+
+
+def _check_rtol(rtol) -> float:
+    rtol = float(rtol)
+    if not (np.isfinite(rtol) and rtol >= 0):
+        raise HarnessError(f"rtol = {rtol} is out of range; allowed: a finite number >= 0")
+    return rtol
 
 
 def _unit_directions(directions) -> np.ndarray:
