@@ -17,6 +17,7 @@ import os
 import shutil
 import subprocess
 import sys
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -109,7 +110,9 @@ def _write_csvs(d: Path) -> None:
     write_grasps(GraspSet(idx, pts, -np.array(good.normals), object="box"), d / "inward.csv")
     (d / "grasps_folder.csv").mkdir()
     (d / "no_grasps.csv").write_text(text.splitlines()[0] + "\n")  # what a failed plan writes
-    tiny = load_object(d / "tiny.stl")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # its size warning is the point of the file
+        tiny = load_object(d / "tiny.stl")
     ts = tiny.surface_samples(40, "facets")
     write_grasps(GraspSet(idx[:1] % len(ts), ts.points[idx[:1] % len(ts)],
                           ts.normals[idx[:1] % len(ts)], object="tiny"), d / "tiny.csv")
@@ -396,3 +399,21 @@ def test_scene_mujoco_refuses_is_one_error_line(corpus: Path, tmp_path: Path):
     assert "outside hand-held sizes" in lines[0] and len(lines) == 2, r.stderr
     assert lines[1].startswith("harness scene: error: ") and "inertia" in lines[1]
     assert not out.exists()
+
+
+def test_shake_says_why_grasps_never_settled(capsys):
+    # 74 of 74 geometry_mismatch trials on a 1.65 m mesh said nothing more (h7).
+    import pandas as pd
+
+    from harness.cli.shake import _explain_never_settled
+    from harness.geometry.objects import load_object
+    trials = pd.DataFrame({"grasp_id": [0, 0, 1, 1, 2], "settled": [False, False, True, True,
+                                                                     False],
+                           "status": ["geometry_mismatch"] * 2 + ["held"] * 2
+                           + ["settle_failed"]})
+    _explain_never_settled(trials, load_object("box"))
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("harness shake: note: 2 of 3 grasps never settled")
+    assert "geometry_mismatch 1" in err and "settle_failed 1" in err and "0.1 m across" in err
+    _explain_never_settled(trials.assign(settled=True), load_object("box"))
+    assert capsys.readouterr().err == ""

@@ -496,7 +496,7 @@ def test_sizes_outside_the_hand_warn_with_the_scale_hint():
     from harness.core.errors import MeshWarning
     with pytest.warns(MeshWarning, match=r"0.0001 m across.*drop the scale"):
         load_object("box", scale=1e-3)
-    with pytest.warns(MeshWarning, match=r"1 m across.*--scale 0.001"):
+    with pytest.warns(MeshWarning, match=r"1 m across.*--scale 0.01 for centimetres"):
         load_object("box", scale=10.0)
 
 

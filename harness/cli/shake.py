@@ -112,4 +112,30 @@ def run(args) -> int:
     counts = trials["status"].value_counts().to_dict()
     print(f"{len(trials)} trials on {len(grasps)} grasps of {obj.name} in {dt:.1f} s; "
           f"held {int(trials['held'].sum())}; statuses {counts}; wrote {args.out}")
+    _explain_never_settled(trials, obj)
     return 0
+
+
+def _explain_never_settled(trials, obj) -> None:
+    """One stderr line when grasps never settled: a pybullet duck (1.65 m) gave 74 of 74
+    geometry_mismatch trials with nothing else said."""
+    import sys
+
+    import numpy as np
+    if "settled" not in trials or trials["settled"].all():
+        return
+    per_grasp = trials.loc[~trials["settled"].astype(bool)].groupby("grasp_id")["status"].first()
+    why = per_grasp.value_counts().to_dict()
+    n_all = trials["grasp_id"].nunique()
+    hint = ""
+    if "geometry_mismatch" in why:
+        # The sim's geometry tolerances are absolute (mm, deg; docs/protocol.md).
+        size = float(np.max(obj.extents))
+        hint = (f"; geometry_mismatch: the convex parts are off the planned contacts by more "
+                f"than the sim's geometry tolerances (docs/protocol.md, 'Geometry agreement')"
+                f" -- {obj.name!r} is {size:.3g} m across" +
+                ("; check its scale" if size > 0.5 else "; planning with --surface collision "
+                 "puts contacts on the parts"))
+    print(f"harness shake: note: {len(per_grasp)} of {n_all} grasps never settled "
+          f"({', '.join(f'{k} {v}' for k, v in why.items())}): they were not disturbed"
+          f"{hint}", file=sys.stderr)

@@ -540,8 +540,10 @@ def _validated(name: str, mesh, scale: float, density: float, source: str,
     size = float(np.max(ext))
     if not HAND_SIZE_M[0] <= size <= HAND_SIZE_M[1]:
         hint = ("if the file is already in metres, drop the scale" if scale < 1.0 else
-                "for a file in millimetres use scale=0.001 (--scale 0.001)"
-                if size > HAND_SIZE_M[1] else "check the file's units and the scale")
+                "if the file is not in metres, give its factor to metres as scale (--scale "
+                "0.01 for centimetres; a robot description may scale the mesh itself)"
+                if size > HAND_SIZE_M[1] else "check the file's units (scale, --scale, "
+                "converts them to metres)")
         warnings.append(f"mesh {name!r} is {size:.4g} m across, outside hand-held sizes "
                         f"({HAND_SIZE_M[0]:g}-{HAND_SIZE_M[1]:g} m): mass "
                         f"{vol * float(density):.4g} kg at {float(density):g} kg/m^3; {hint}")
