@@ -16,10 +16,18 @@ grasp). For each model (l1, linf), in the same run on the same grasps x directio
   directions where the two certified brackets do not intersect (must be 0), of
   capacity-0 directions, and of directions the IPM did not certify itself (the fallback).
 
+Then (``--shake N``, N planned grasps per object; 0 skips it) the shake throughput of
+benchmarks/shake.py's first line (step trials, default ShakeConfig: 3 magnitudes x 12 axes,
+all four capacity columns) with the circular columns by the IPM and, in the same run,
+interleaved, by column generation (the code before the IPM: ``direction_capacity`` is
+swapped for a wrapper that calls ``capacity_bracket(..., method="column_generation")``
+for circular cones), and with ``capacities=()`` (simulation only); trials/s wall and per
+CPU-second of this process, median of R runs (after one warm-up run, dropped).
+
 Target (issue 9 item 6): <= 1 ms per grasp x direction.
 
     python benchmarks/capacity.py [--objects box,l_shape,cup] [--grasps 4] [--random 4]
-                                  [--runs 3]
+                                  [--runs 3] [--shake 2]
 """
 
 from __future__ import annotations
@@ -57,6 +65,8 @@ def main() -> None:
     ap.add_argument("--grasps", type=int, default=4, help="planner grasps per object")
     ap.add_argument("--random", type=int, default=4, help="random grasps per object")
     ap.add_argument("--runs", type=int, default=3)
+    ap.add_argument("--shake", type=int, default=2,
+                    help="planned grasps per object for the shake throughput (0: skip)")
     args = ap.parse_args()
     dirs = np.vstack([np.eye(6), -np.eye(6)])
     mu = 0.5
@@ -118,6 +128,57 @@ def main() -> None:
           f"{statistics.median(bt):.3f} ms per grasp x direction x model (runs "
           f"{', '.join(f'{t:.3f}' for t in bt)}; {statistics.median(bc):.3f} CPU ms); max rel "
           f"deviation from column generation {dev:.2e}")
+    if args.shake:
+        shake_throughput([load_object(n) for n in args.objects.split(",")], args.shake,
+                         args.runs)
+
+
+def shake_throughput(objs, per_object: int, runs: int) -> None:
+    """Step trials/s with the circular columns by the IPM / column generation / none."""
+    from shake import _planned_fc
+
+    import harness.analytic.capacity as capacity
+    from harness.geometry.decomposition import decompose
+    from harness.sim.scene import SceneConfig
+    from harness.sim.shake import ShakeConfig, shake_grasps
+
+    ipm = capacity.direction_capacity
+
+    def column_generation(points, normals, com, rho, mu, directions, model="l1",
+                          cone="linear", cone_edges=8):
+        return capacity.capacity_bracket(points, normals, com, rho, mu, directions, model,
+                                         cone, cone_edges, method="column_generation")[0]
+
+    decs = {o.name: decompose(o) for o in objs}  # not timed (cached once per object)
+    sets = {o.name: _planned_fc(o, per_object) for o in objs}
+    scene = SceneConfig()
+    variants = {"circular by ipm": (ipm, ShakeConfig(control_trial=False)),
+                "circular by column generation": (column_generation,
+                                                  ShakeConfig(control_trial=False)),
+                "no capacity columns": (ipm, ShakeConfig(control_trial=False,
+                                                         capacities=()))}
+    res = {k: [] for k in variants}
+    try:
+        for run in range(runs + 1):  # run 0 warms up (imports, first scene compiles): dropped
+            for name, (fn, shake) in variants.items():
+                capacity.direction_capacity = fn  # what shake._capacities imports per call
+                wall = cpu = 0.0
+                n = 0
+                for o in objs:
+                    t0, c0 = time.perf_counter(), time.process_time()
+                    n += len(shake_grasps(o, sets[o.name], scene, shake, decs[o.name]))
+                    wall += time.perf_counter() - t0
+                    cpu += time.process_time() - c0
+                if run:
+                    res[name].append((n / wall, n / cpu))
+    finally:
+        capacity.direction_capacity = ipm
+    print(f"shake throughput, step, default capacity columns ({', '.join(o.name for o in objs)},"
+          f" {per_object} planned FC grasps each, same run, median of {runs}):")
+    for name, r in res.items():
+        print(f"  {name}: {statistics.median(a for a, _ in r):.1f} trials/s per core (runs "
+              f"{', '.join(f'{a:.1f}' for a, _ in r)}; {statistics.median(b for _, b in r):.1f}"
+              f" per CPU-second of this process)")
 
 if __name__ == "__main__":
     main()
