@@ -79,9 +79,9 @@ def eps_exact_one(points: np.ndarray, normals: np.ndarray, com: np.ndarray, rho:
     """eps of one grasp with circular cones; ``start`` (n, 6): wrenches inside the GWS
     (e.g. an inscribed polygon's), ``hull`` their ready hull if any.
 
-    L1: :func:`eps_l1_newton` (a KKT point of min h on the unit sphere, ~4x faster), with
-    the certified cutting planes of :func:`eps_exact_certified` wherever it does not
-    answer; Linf: the cutting planes."""
+    L1: :func:`eps_l1_newton` (a KKT point of min h on the unit sphere; 4.4x faster in CPU
+    time on 150 benchmark FC grasps, docs/metrics.md), with the certified cutting planes
+    of :func:`eps_exact_certified` wherever it does not answer; Linf: the cutting planes."""
     r = np.asarray(points, float) - np.asarray(com, float)
     n_in = -np.asarray(normals, float)
     if model == "l1":
