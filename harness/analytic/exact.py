@@ -199,7 +199,7 @@ def _residual(D: Disks, u, t, nu, md, la, be, terms):
 
 
 def newton_l1(D: Disks, u: np.ndarray, mode: np.ndarray, lam: np.ndarray,
-              beta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+              beta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
     """Local minima of ``h(u) = max_i h_i(u)`` on the unit sphere, from q starts at once.
 
     KKT of min t s.t. h_i(u) <= t, |u| = 1: ``sum_i lam_i s_i = nu u`` with s_i in the
