@@ -550,6 +550,7 @@ def find_common(sets: Sequence[FeasibleSet], config: CommonConfig,
     levels = [lv for lv in range(n_obj, 1, -1)]
     pairs_of = level_n  # read by evaluate / _configuration at call time
     raw = raw_of(level_n)
+
     def evaluate(level: int) -> None:
         for a in range(n_obj):
             cand = np.flatnonzero(raw[a].sum(axis=1) == level)
