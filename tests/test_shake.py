@@ -353,7 +353,11 @@ def test_capacity_columns_follow_the_config(box):
         assert_arrays_close(some[c], every[c], rtol=0)
     assert some["capacity_l1_circ"].isna().all() and some["capacity_linf_circ"].isna().all()
     assert_finite(every[["capacity_l1_circ", "capacity_linf_circ"]].to_numpy())
-    assert (every["capacity_l1_circ"] >= every["capacity_l1"] - 1e-9).all()
+    # circular >= inscribed polygon, up to the circular value's certified bracket
+    # (capacity.IPM_RTOL relative, x 4 grip units)
+    from harness.analytic.capacity import IPM_RTOL
+    lin = every["capacity_l1"]
+    assert (every["capacity_l1_circ"] >= lin - 4e-10 - IPM_RTOL * lin).all()
     with pytest.raises(ConfigError, match="capacities"):
         ShakeConfig(capacities=("l2",))
 

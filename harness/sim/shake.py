@@ -784,15 +784,23 @@ def _capacities(points, normals, com, rho, mu, dirs, scene, shake) -> dict[str, 
     4 x grip; Linf (each <= 1) x finger_force_limit_ratio: each finger's bound in grip
     units. A capacity left out of ``shake.capacities`` is NaN (the column stays).
     """
-    from harness.analytic.capacity import direction_capacity
+    from harness.analytic.capacity import circular_capacities, direction_capacity
     scale = {"l1": 4.0, "linf": scene.finger_force_limit_ratio}
+    # the circular columns in one interior-point batch (both models share its set-up)
+    circ = [model for name, (model, cone) in CAPACITY_COLUMNS.items()
+            if cone == "circular" and name in shake.capacities]
+    solved = (circular_capacities(np.asarray(points, float)[None], np.asarray(normals, float)[None],
+                                  com, rho, mu, dirs, models=tuple(circ)) if circ else {})
     out = {}
     for name, (model, cone) in CAPACITY_COLUMNS.items():
-        if name in shake.capacities:
-            t = direction_capacity(points, normals, com, rho, mu, dirs, model=model, cone=cone)
-            out[f"capacity_{name}"] = scale[model] * np.asarray(t, float)
-        else:
+        if name not in shake.capacities:
             out[f"capacity_{name}"] = np.full(len(dirs), math.nan)
+            continue
+        if cone == "circular":
+            t = solved[model][0]
+        else:
+            t = direction_capacity(points, normals, com, rho, mu, dirs, model=model, cone=cone)
+        out[f"capacity_{name}"] = scale[model] * np.asarray(t, float)
     return out
 
 
