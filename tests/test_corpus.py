@@ -64,6 +64,7 @@ def _write_meshes(d: Path) -> None:
     (d / "garbage.stl").write_bytes(b"\x00\x01\xff\xfe garbage " * 50)
     (d / "text.obj").write_text("hello world\nthis is not a mesh\n")
     (d / "empty.obj").write_bytes(b"")
+    (d / "empty.ply").write_bytes(b"")  # said "Not a ply file!" before h7
     (d / "flat.obj").write_text("v 0 0 0\nv 0.1 0 0\nv 0.1 0.1 0\nv 0 0.1 0\nf 1 2 3\nf 1 3 4\n")
     a = trimesh.creation.box(extents=(0.05, 0.05, 0.05))
     b = a.copy()
@@ -195,6 +196,7 @@ def _mesh_cases() -> list[Case]:
         ("garbage.stl", ("cannot read mesh file", "STL")),
         ("text.obj", ("empty", "OBJ, STL or PLY")),
         ("empty.obj", ("empty", "OBJ, STL or PLY")),
+        ("empty.ply", ("empty (0 bytes)",)),
         ("flat.obj", ("zero volume", "solid")),
         ("two_bodies.stl", ("2 disjoint bodies", "allow_multibody")),
         ("mm_box.stl", ("millimetres", "--scale 0.001")),

@@ -415,6 +415,15 @@ def _read_mesh(path: Path):
     if not isinstance(loaded, trimesh.Trimesh):
         raise MeshFormatError(f"{path} holds no triangle mesh (got {type(loaded).__name__}); "
                               "use a triangle mesh in OBJ, STL or PLY format")
+    if len(loaded.faces) == 0:
+        # force="mesh" drops a point cloud's points: say what the file holds.
+        try:
+            raw = trimesh.load(str(path), process=False)
+        except Exception:
+            raw = None
+        if isinstance(raw, trimesh.PointCloud) and len(raw.vertices):
+            loaded = trimesh.Trimesh(np.asarray(raw.vertices), np.zeros((0, 3), np.int64),
+                                     process=False)
     v = np.asarray(loaded.vertices, dtype=float)
     _check_finite(v, f"mesh file {path}")
     try:
