@@ -55,6 +55,10 @@ MIN_THICKNESS_REL = 1e-4
 # largest shipped model is 0.21 m, the smallest 0.045 m; pybullet_data's duck.obj is
 # 1.65 units across because its URDF scales it).
 HAND_SIZE_M = (0.01, 0.5)
+# Ordered component pairs with overlapping boxes tested for interpenetration at load (each
+# a winding-number test on a vertex subsample; the whole load of a VHACD teddy, 2 432 faces
+# in 15 pieces, took 1.3 s on a loaded 2-core machine).
+MAX_OVERLAP_PAIRS = 400
 
 
 @dataclass(frozen=True, eq=False)
@@ -620,8 +624,11 @@ def _interpenetrating_pairs(mesh, max_work: int = 20_000_000) -> int:
         return 0
     lo = np.array([p.bounds[0] for p in parts])
     hi = np.array([p.bounds[1] for p in parts])
-    pairs = [(i, j) for i in range(len(parts)) for j in range(len(parts)) if i != j
-             and np.all(lo[i] < hi[j]) and np.all(lo[j] < hi[i])]
+    over = np.all((lo[:, None, :] < hi[None, :, :]) & (lo[None, :, :] < hi[:, None, :]),
+                  axis=2)
+    np.fill_diagonal(over, False)
+    # A scan with many fragments: the first pairs say enough (the warning is qualitative).
+    pairs = [tuple(ij) for ij in np.argwhere(over)[:MAX_OVERLAP_PAIRS].tolist()]
     if not pairs:
         return 0
     budget = max_work // len(pairs)
