@@ -430,9 +430,21 @@ def summary_markdown(outcome: CommonOutcome, search: CommonConfig) -> str:
     for n in r.names:
         lines.append(f"| {n} | {st.get('grasps_' + n, 0)} | {st.get('scored_' + n, 0)} | "
                      f"{st.get('feasible_' + n, 0)} |")
-    lines += ["", f"Join: {st.get('pairs', 0)} tolerance pairs; {st.get('configurations', 0)} "
-              f"configurations grasp two or more objects; **{len(r.common)} common to all** "
-              f"(listed up to max_configs = {search.max_configs})."]
+    n = len(r.names)
+    if st.get("joins") == "common first":
+        lines += ["", f"Joins: common first (each object's grasps joined with the others in "
+                  f"turn; {st.get('pairs', 0)} pairs in the first joins); "
+                  f"{st.get(f'anchors_level_{n}', 0)} anchors match grasps of all {n} "
+                  f"objects, {st.get('configurations', 0)} of them feasible with feasible "
+                  f"matches on two or more; **{len(r.common)} common to all** (listed up to "
+                  f"max_configs = {search.max_configs}). The lower levels were not needed."]
+    else:
+        lines += ["", f"Join: {st.get('pairs', 0)} tolerance pairs; "
+                  f"{st.get(f'anchors_level_{n}', 0)} anchors match grasps of all {n} "
+                  f"objects; {st.get('configurations', 0)} configurations grasp two or more "
+                  f"objects (levels scored: {st.get('levels_evaluated', '')}); "
+                  f"**{len(r.common)} common to all** (listed up to max_configs = "
+                  f"{search.max_configs})."]
     if not r.common:
         groups = "; ".join("{" + ", ".join(r.names[k] for k in sorted(c.covers)) + "}"
                            for c in r.cover)
@@ -536,7 +548,7 @@ def draw_configuration(outcome: CommonOutcome, cid: int, path: Path) -> None:
         ax.set_axis_off()
     fig.suptitle(f"Common configuration {cid + 1}: contacts (red) and inward finger "
                  "directions on each object", fontsize=9)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0, 1, 0.92))  # room for the suptitle above the panel titles
     write_with(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
     plt.close(fig)
 
