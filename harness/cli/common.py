@@ -35,6 +35,10 @@ def register(sub) -> None:
                    help="planned grasps kept per object (default 100000)")
     p.add_argument("--plan-time", type=float, default=3.0, metavar="S",
                    help="planner budget per object, s (default 3)")
+    p.add_argument("--iterations", type=int, default=0, metavar="N",
+                   help="deterministic planner budget: concurrent points per object "
+                        "(default 0 = the --plan-time budget alone, not repeatable; with "
+                        "it --plan-time is only a cap)")
     p.add_argument("--max-members", type=int, default=32, metavar="K",
                    help="cone members per concurrent point (more points, more diverse "
                         "sets; default 32; 0 = no cap)")
@@ -65,6 +69,7 @@ def run(args) -> int:
                           mu=args.mu, q_min=args.q_min)
     plan = PlanConfig(strategy=args.strategy, mu=args.mu, samples=args.samples,
                       time_limit_s=args.plan_time,
+                      max_iterations=args.iterations if args.iterations else None,
                       max_members=args.max_members if args.max_members else None)
     task = CommonTaskConfig(grasps_per_object=args.grasps, validate=not args.no_shake,
                             validate_configs=args.configs, seed=args.seed)
