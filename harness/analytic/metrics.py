@@ -239,10 +239,23 @@ def _score(points, normals, com, rho, cfg: ScoreConfig, keys, progress) -> Grasp
     # circular-only candidates: not FC with the inscribed polygon, not separated from the
     # origin by the circumscribed one (which contains the circular cone)
     circ_only = np.zeros(g, bool)
+    # the inscribed hulls of grasps not FC with it: the exact metric restarts from them
+    # (a second qhull of the same 32 wrenches cost ~1.8 ms per candidate, measured)
+    # (kept only for the grasps the circumscribed polygon does not separate from the origin,
+    # so memory stays bounded by the candidates, not the batch)
+    not_fc_hulls: dict[int, object] = {}
+    if want_exact and len(todo):
+        w_out = primitive_wrenches(pts[todo], nrm[todo], com, rho, cfg.mu, m,
+                                   circumscribed=True)
+        circ_cand = np.zeros(g, bool)
+        circ_cand[todo[~_separated(w_out)]] = True
     total, done = len(todo), 0
     for k in todo:
         e, v, hull, why = _hull_epsilon(w[k], cfg.wants("volume"))
         reason[k] = why
+        if want_exact and why == "not_force_closure" and circ_cand[k]:
+            circ_only[k] = True
+            not_fc_hulls[int(k)] = hull
         if e > FC_TOL:
             fc[k], eps[k] = True, e
             if vol is not None:
@@ -259,16 +272,13 @@ def _score(points, normals, com, rho, cfg: ScoreConfig, keys, progress) -> Grasp
         if progress is not None and (done % 200 == 0 or done == total):
             progress(done, total)
     if want_exact:
-        cand = np.flatnonzero(np.isin(reason, ["not_force_closure"]))
-        if len(cand):
-            w_out = primitive_wrenches(pts[cand], nrm[cand], com, rho, cfg.mu, m,
-                                       circumscribed=True)
-            circ_only[cand[~_separated(w_out)]] = True
         for k in np.flatnonzero(circ_only):
-            e_ex[k] = exact.eps_exact_one(pts[k], nrm[k], com, rho, cfg.mu, w[k], "l1")
+            hull = not_fc_hulls.get(int(k))
+            e_ex[k] = exact.eps_exact_one(pts[k], nrm[k], com, rho, cfg.mu, w[k], "l1", hull)
             if e_ex_inf is not None and e_ex[k] > FC_TOL:
                 e_ex_inf[k] = exact.eps_exact_one(pts[k], nrm[k], com, rho, cfg.mu, w[k],
-                                                  "linf")
+                                                  "linf", hull)
+        not_fc_hulls.clear()
         e_ex[e_ex <= FC_TOL] = 0.0
         if e_ex_inf is not None:
             e_ex_inf[e_ex <= FC_TOL] = 0.0
