@@ -12,7 +12,8 @@ circular-cone exact eps and robust (K = 25). Ratio = loop time / default-set tim
 Before / after of the refinement (harness.analytic.hull): on the FC grasps (the first
 --per-fc of them; exact: the first --exact-fc), eps_linf and the circular eps_l1 alone, each
 grasp's L1 hull given, with the incremental inner hull (`inradius`, what scoring uses) and
-with the previous qhull-rebuild-per-round loop (`inradius_rebuild`, its old batch sizes),
+with the previous qhull-rebuild-per-round loop (`inradius_rebuild`, its old batch sizes; for
+the exact metric also the certified cutting planes on the incremental hull, its fallback),
 median of --runs runs, and the largest relative difference between the two.
 
     python benchmarks/metrics.py [--grasps 10000] [--runs 5] [--subset 300] [--per-fc 200]
@@ -99,22 +100,29 @@ def refinement_before_after(fc, runs: int):
     def ex_new(x):
         return exact.eps_exact_one(x[0], x[1], x[2], x[3], 0.5, x[4], "l1", x[5])
 
-    def ex_old(x):  # the previous loop: 4 facets per qhull rebuild
+    def ex_old(x):  # the first loop: 4 facets per qhull rebuild
         sup = exact.l1_support(np.asarray(x[0]) - x[2], -np.asarray(x[1]), 0.5, x[3])
         return inradius_rebuild(x[4], sup, exact.EXACT_TOL, batch=4, hull=x[5])
 
+    def ex_cut(x):  # the certified cutting planes on the incremental hull (the fallback)
+        return exact.eps_exact_certified(x[0], x[1], x[2], x[3], 0.5, x[4], "l1", x[5])
+
     out = {}
-    for name, new, old, items in (("eps_linf", linf_new, linf_old, fc[0]),
-                                  ("exact eps_l1", ex_new, ex_old, fc[1])):
-        tn, to = [], []
+    for name, new, olds, items in (
+            ("eps_linf", linf_new, {"qhull rebuild per round": linf_old}, fc[0]),
+            ("exact eps_l1", ex_new, {"certified cutting planes, incremental hull": ex_cut,
+                                      "qhull rebuild per round": ex_old}, fc[1])):
+        tn, to = [], {label: [] for label in olds}
         for _ in range(runs):
             dt, a = timed(lambda new=new, items=items: [new(x) for x in items])
             tn.append(dt)
-            dt, b = timed(lambda old=old, items=items: [old(x) for x in items])
-            to.append(dt)
-        rel = float(np.max(np.abs(np.array(a) / np.array(b) - 1.0)))
+            for label, old in olds.items():
+                dt, b = timed(lambda old=old, items=items: [old(x) for x in items])
+                to[label].append(dt)
+        rel = float(np.max(np.abs(np.array(a) / np.array(b) - 1.0)))  # vs the last reference
         k = max(len(items), 1)
-        out[name] = (statistics.median(tn) / k * 1e3, statistics.median(to) / k * 1e3, rel,
+        out[name] = (statistics.median(tn) / k * 1e3,
+                     {label: statistics.median(v) / k * 1e3 for label, v in to.items()}, rel,
                      len(items))
     return out
 
@@ -170,11 +178,12 @@ def main() -> None:
           f"{statistics.median(ratios):.2f}x (target >= 3x)")
     fc = fc_wrenches(batch, l1_scores, max(args.per_fc, args.exact_fc))
     targets = {"eps_linf": "target <= 3 ms and >= 10x", "exact eps_l1": "target <= 5 ms"}
-    for name, (new, old, rel, k) in refinement_before_after(
+    methods = {"eps_linf": "incremental hull", "exact eps_l1": "active-set Newton"}
+    for name, (new, olds, rel, k) in refinement_before_after(
             (fc[:args.per_fc], fc[:args.exact_fc]), args.runs).items():
-        print(f"  {name} alone on {k} FC grasps: {new:.2f} ms per FC grasp (incremental hull) "
-              f"vs {old:.2f} ms (qhull rebuild per round, before): {old / new:.1f}x, max rel "
-              f"diff {rel:.1e} ({targets[name]})")
+        vs = ", ".join(f"{old:.2f} ms ({label}): {old / new:.1f}x" for label, old in olds.items())
+        print(f"  {name} alone on {k} FC grasps: {new:.2f} ms per FC grasp ({methods[name]}) "
+              f"vs {vs}; max rel diff {rel:.1e} vs the last ({targets[name]})")
     # the slow metrics, once, on a subset spread over the objects
     per = max(1, args.subset // len(batch))
     sub = [(o, gs.subset(np.arange(min(per, len(gs))))) for o, gs in batch]
