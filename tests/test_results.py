@@ -65,6 +65,20 @@ def test_own_folder_needs_resume_or_overwrite(tmp_path):
     assert list(d.iterdir()) == []
 
 
+def test_common_search_killed_mid_write_leaves_a_folder_that_resumes(tmp_path):
+    """The atomic writer's temp file left in common/ by a killed run is the sweep's own
+    (resume and overwrite accept it); a stray file there is still foreign."""
+    d = _sweep_folder(tmp_path / "R")
+    (d / "common").mkdir()
+    (d / "common" / ".common.csv.abc123.tmp").write_text("partial")
+    assert plan_folder(d, "cfg-a", resume=True).mode == "resume"
+    plan = plan_folder(d, "cfg-a", overwrite=True)
+    assert d / "common" / ".common.csv.abc123.tmp" in plan.remove
+    (d / "common" / "notes.txt").write_text("mine")
+    with pytest.raises(OutputFolderError, match="no sweep wrote.*notes.txt"):
+        plan_folder(d, "cfg-a", resume=True)
+
+
 def test_png_without_a_record_is_foreign(tmp_path):
     d = tmp_path / "P"
     d.mkdir()

@@ -40,6 +40,10 @@ SWEEP_FILES = ("config.toml", "provenance.json", "grasps.csv", "trials.csv", "su
 SWEEP_PATTERNS = ("*.png", "*.md", ".*.tmp")
 # Task files: <task_id>.grasps.csv / .trials.csv / .json, and the atomic writer's temp files.
 TASK_PATTERNS = ("*.grasps.csv", "*.trials.csv", "*.json", ".*.tmp", "*.lock")
+# The common-grasp search's folder (harness.experiment.common.COMMON_DIR): its files are
+# listed in the record; a run killed mid-write leaves the atomic writer's temp files there.
+COMMON_DIR = "common"
+COMMON_PATTERNS = (".*.tmp",)
 MAX_LISTED = 5  # files named in a message; the count says how many more
 
 
@@ -132,6 +136,8 @@ def _is_sweep_file(rel: str, record: dict | None) -> bool:
             fnmatch.fnmatch(rel, pat) for pat in SWEEP_PATTERNS))
     if len(parts) == 2 and parts[0] == TASKS_DIR:
         return any(fnmatch.fnmatch(parts[1], pat) for pat in TASK_PATTERNS)
+    if len(parts) == 2 and parts[0] == COMMON_DIR and record is not None:
+        return any(fnmatch.fnmatch(parts[1], pat) for pat in COMMON_PATTERNS)
     return False
 
 
