@@ -532,3 +532,17 @@ def test_simplified_sampling_copy_is_cached_and_verified(monkeypatch, tmp_path):
     assert len(third.faces) == len(first.faces) <= 1000
     r = np.linalg.norm(np.asarray(third.vertices), axis=1)
     assert_arrays_close(r, np.full(len(r), 0.04), atol=2e-3)  # still the sphere
+
+
+def test_thin_parts_of_an_open_mesh_name_its_holes():
+    # CoACD turns an open mesh into a shell (a capless sphere: parts 0.096 x its hull with
+    # preprocess 'auto' and 'on' alike); the warning names the holes, not preprocess_mode.
+    import time
+
+    from harness.geometry.decomposition import CoacdParams, _exact_hull, _finish
+    part = _exact_hull(np.random.default_rng(0).uniform(size=(20, 3)))
+    shell = _finish([part], "coacd", CoacdParams(), 10.0, [], "k", time.perf_counter(),
+                    open_mesh=True)
+    assert "closing the mesh's holes" in shell.warnings[-1]
+    closed = _finish([part], "coacd", CoacdParams(), 10.0, [], "k", time.perf_counter())
+    assert "preprocess_mode" in closed.warnings[-1]

@@ -360,7 +360,8 @@ def _compute(obj, params: CoacdParams, key: str,
     if error:
         return convex_hull_fallback(obj, params, reason=error, key=key, _t0=t0,
                                     _warnings=warnings)
-    return _finish(parts, "coacd", params, mesh_volume, warnings, key, t0)
+    return _finish(parts, "coacd", params, mesh_volume, warnings, key, t0,
+                   open_mesh=not mesh.is_watertight)
 
 
 def _run_coacd(vertices: np.ndarray, faces: np.ndarray, params: CoacdParams) -> list:
@@ -418,7 +419,7 @@ def _exact_hull(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def _finish(parts, method: str, params: CoacdParams, mesh_volume: float,
             warnings: list[str], key: str, t0: float,
-            check_band: bool = True) -> ConvexDecomposition:
+            check_band: bool = True, open_mesh: bool = False) -> ConvexDecomposition:
     result = ConvexDecomposition(parts=tuple(parts), method=method, params=params,
                                  mesh_volume=mesh_volume, warnings=tuple(warnings), key=key,
                                  compute_s=time.perf_counter() - t0)
@@ -432,6 +433,12 @@ def _finish(parts, method: str, params: CoacdParams, mesh_volume: float,
                     "higher preprocess_resolution, or a lower threshold")
         elif ratio > hi:
             hint = "a lower threshold (smaller parts bridge less of each concavity)"
+        elif open_mesh:
+            # Measured: a sphere missing its cap (1 120 faces) gave parts of 0.096 x its
+            # hull with preprocess_mode 'auto' and 'on' alike (380-395 s each): CoACD
+            # follows the open surface, a shell. Its outside still matches the mesh.
+            hint = ("closing the mesh's holes in the file: CoACD decomposed its open "
+                    "surface into a thin shell (preprocess_mode='on' does not close it)")
         else:
             hint = "preprocess_mode='on' or 'off' (CoACD may have lost material)"
         object.__setattr__(result, "warnings", result.warnings + (
