@@ -289,7 +289,11 @@ def _box_grasp():
     return p, n
 
 
-def test_pose_on_a_moved_copy_has_zero_residual_and_lands_on_the_surface(rng):
+def test_pose_on_a_moved_copy_has_zero_residual_and_lands_on_the_surface(rng, monkeypatch):
+    # and without rtree, which a plain `pip install .` does not bring (trimesh.proximity
+    # needs it: `harness common` crashed on a fresh install)
+    import sys
+    monkeypatch.setitem(sys.modules, "rtree", None)
     from harness.experiment.common import pose_configuration
     from harness.geometry.objects import load_object, mesh_from_arrays
     from harness.planners.common import gripper_frame

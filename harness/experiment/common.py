@@ -141,10 +141,8 @@ def pose_configuration(obj, cfg_points: np.ndarray, cfg_normals: np.ndarray,
     grasp's contacts: those under which the grasp is within ``search``'s tolerances of the
     configuration (the join's test) come first, then the smallest RMS fit, then the
     smallest worst normal angle. The posed contacts are snapped to the nearest surface
-    point (trimesh) and take that face's outward normal.
+    point (the object's triangle index) and take that face's outward normal.
     """
-    import trimesh
-
     from harness.planners.common import (
         _features_in_order,
         _oriented_orders,
@@ -167,7 +165,9 @@ def pose_configuration(obj, cfg_points: np.ndarray, cfg_normals: np.ndarray,
     _, rot, t, res, gp, gn = best
     posed = cfg_points @ rot.T + t
     posed_n = cfg_normals @ rot.T
-    closest, dist, tri = trimesh.proximity.closest_point(obj.mesh, posed)
+    # the object's k-d-tree triangle index (trimesh.proximity needs rtree, which a plain
+    # `pip install .` does not bring)
+    closest, dist, tri = obj.surface_index.closest(posed)
     normals = np.asarray(obj.mesh.face_normals)[tri]
     dev = np.degrees(np.arccos(np.clip(np.sum(posed_n * normals, axis=1), -1.0, 1.0)))
     return PosedGrasp(np.asarray(closest, float), np.asarray(normals, float), gp, gn, res,
