@@ -410,3 +410,38 @@ def test_worker_sigkilled_mid_sweep_still_completes(baseline, tmp_path, executor
         os.kill(killed[0], 0)
     assert done.failed == 0
     assert _tables(out) == _tables(res.out_dir)
+
+
+@pytest.mark.slow
+def test_worker_warnings_show_once_in_one_line_and_the_report_says_it_runs(tmp_path):
+    """A mesh with a hole warns in the config check and in both workers (MeshWarning), and
+    its coarse parts warn too (DecompositionWarning): stderr shows each once, in the CLI's
+    one-line form, never Python's raw two-line text; the report phase has its own lines."""
+    import trimesh
+    box = trimesh.creation.box(extents=(0.06, 0.04, 0.03))
+    box.update_faces(np.arange(2, len(box.faces)))  # two triangles missing: a hole
+    box.export(tmp_path / "openbox.stl")
+    cfg = TINY.format(out=tmp_path / "results", objects=f'"{tmp_path / "openbox.stl"}"')
+    cfg = cfg.replace('["uniform", "random4sp"]', '["uniform"]').replace(
+        "max_iterations = 100", "max_iterations = 1").replace("max_grasps = 3", "max_grasps = 1")
+    # a coarse, fast decomposition (one part), whose volume is off: a DecompositionWarning
+    cfg += ("[decomposition]\nthreshold = 1.0\nresolution = 1000\nmcts_nodes = 10\n"
+            "mcts_iterations = 20\n")
+    (tmp_path / "w.toml").write_text(cfg)
+    proc = subprocess.run([sys.executable, "-m", "harness.cli", "run", str(tmp_path / "w.toml"),
+                           "--workers", "2"], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    lines = proc.stderr.splitlines()
+    warned = [ln for ln in lines if "warning" in ln.lower()]
+    assert any("had holes" in ln for ln in warned), proc.stderr
+    assert any("volume" in ln for ln in warned), proc.stderr
+    assert all(ln.startswith("harness run: warning: ") for ln in warned), proc.stderr
+    assert len(warned) == len(set(warned)), proc.stderr
+    assert "MeshWarning" not in proc.stderr and "DecompositionWarning" not in proc.stderr
+    assert "harness run: writing report.md and plots ..." in lines, proc.stderr
+    assert any(ln.startswith("harness run: report written in ") for ln in lines)
+    quiet = subprocess.run([sys.executable, "-m", "harness.cli", "run",
+                            str(tmp_path / "w.toml"), "--resume", "--quiet"],
+                           capture_output=True, text=True, timeout=300)
+    assert quiet.returncode == 0, quiet.stderr
+    assert "report" not in quiet.stderr, quiet.stderr

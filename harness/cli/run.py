@@ -59,9 +59,20 @@ def run(args) -> int:
                                     overwrite=args.overwrite, own_folder=res is None,
                                     progress=say, command=command)
     if not args.no_report:
+        import time
+
         from harness.experiment.report import write_report
+        # The report (tables, bootstrap intervals, plots) can take longer than the tasks
+        # of a small sweep (a 6-task sweep: tasks 11.3 s, command 37.7 s): say so.
+        if not args.quiet:
+            print("harness run: writing report.md and plots ...", file=sys.stderr,
+                  flush=True)
+        t0 = time.perf_counter()
         write_report(out_dir)
         seal_folder(out_dir, cfg.identity())  # the report's files are the sweep's too
+        if not args.quiet:
+            print(f"harness run: report written in {time.perf_counter() - t0:.1f}s",
+                  file=sys.stderr, flush=True)
     if res is not None and res.failed:
         print(f"harness run: {res.failed} task(s) failed; reasons in "
               f"{res.out_dir / 'task_errors.csv'}", file=sys.stderr)

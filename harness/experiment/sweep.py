@@ -37,12 +37,14 @@ import os
 import sys
 import time
 import traceback
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from harness.core.errors import ConfigError
+from harness.core import errors
+from harness.core.errors import ConfigError, HarnessWarning
 from harness.core.io import write_atomic, write_csv_atomic, write_json_atomic
 from harness.core.seeds import stable_key
 from harness.experiment import pipeline
@@ -147,8 +149,14 @@ def run_task(cfg: ExperimentConfig, task: Task, out_dir: str | Path) -> dict:
     marker = {"task_id": task.task_id, "index": task.index, "config": cfg.identity(),
               "object": task.object_name, "strategy": task.strategy, "mu": task.mu,
               "repetition": task.repetition, "pid": os.getpid()}
+    caught: list[warnings.WarningMessage] = []
     try:
-        res = pipeline.run_task(cfg, task.spec, lock_dir=out_dir / TASKS_DIR)
+        # The harness's own warnings (mesh repaired, CoACD volume off) go into the marker
+        # and the parent issues each once, in the CLI's one-line form: a worker that
+        # printed them itself showed each twice, once as Python's raw two-line text.
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", HarnessWarning)
+            res = pipeline.run_task(cfg, task.spec, lock_dir=out_dir / TASKS_DIR)
         write_csv_atomic(res.grasps, paths["grasps"])
         write_csv_atomic(res.trials, paths["trials"])
         marker.update(res.info)
@@ -159,9 +167,36 @@ def run_task(cfg: ExperimentConfig, task: Task, out_dir: str | Path) -> dict:
     except Exception as exc:  # a failing task is recorded, the sweep goes on
         marker.update(status="error", error=f"{type(exc).__name__}: {exc}",
                       traceback=traceback.format_exc(limit=20))
+    seen = set()
+    for w in caught:
+        if issubclass(w.category, HarnessWarning):
+            seen.add((w.category.__name__, str(w.message)))
+        else:  # anything else keeps Python's own handling
+            warnings.showwarning(w.message, w.category, w.filename, w.lineno)
+    marker["warnings"] = [{"category": c, "message": m} for c, m in sorted(seen)]
     marker["total_s"] = time.perf_counter() - t0
     write_json_atomic(marker, paths["marker"])
     return marker
+
+
+def task_warnings(marker: dict) -> list[tuple[type[HarnessWarning], str]]:
+    """(category, text) of the harness warnings a task recorded, without repeats: those
+    caught while it ran, and its decomposition's (also when the marker predates them)."""
+    out: dict[str, type[HarnessWarning]] = {}
+    for w in marker.get("warnings") or ():
+        cat = getattr(errors, str(w.get("category")), HarnessWarning)
+        if not (isinstance(cat, type) and issubclass(cat, HarnessWarning)):
+            cat = HarnessWarning
+        out.setdefault(str(w.get("message")), cat)
+    for text in marker.get("decomposition_warnings") or ():
+        out.setdefault(str(text), errors.DecompositionWarning)
+    return [(cat, text) for text, cat in out.items()]
+
+
+def _init_worker() -> None:
+    """Process-pool initializer: harness warnings outside a task are not printed raw by
+    the worker either (a task's own are recorded in its marker, see :func:`run_task`)."""
+    warnings.filterwarnings("ignore", category=HarnessWarning)
 
 
 def _execute(cfg: ExperimentConfig, task: Task, out_dir: str) -> dict:
@@ -263,7 +298,8 @@ class _Executor:
         import multiprocessing as mp
         from concurrent.futures import ProcessPoolExecutor
         method = "forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn"
-        return ProcessPoolExecutor(max_workers=self.workers, mp_context=mp.get_context(method))
+        return ProcessPoolExecutor(max_workers=self.workers, mp_context=mp.get_context(method),
+                                   initializer=_init_worker)
 
     def _start_dask(self) -> None:
         import logging
@@ -489,14 +525,16 @@ def run_sweep(cfg: ExperimentConfig, *, out_dir: str | Path | None = None,
         for tid, why in rerun.items():
             bar.log(f"re-running {tid}: {why}")
         markers = dict(done)
-        warned: set[tuple[str, str]] = set()
+        warned: set[str] = set()
 
         def on_done(task: Task, marker: dict) -> None:
             markers[task.task_id] = marker
-            for w in marker.get("decomposition_warnings") or ():
-                if (task.object_name, w) not in warned:
-                    warned.add((task.object_name, w))
-                    bar.log(f"{task.object_name}: {w}")
+            for cat, text in task_warnings(marker):
+                if task.object_name not in text:
+                    text = f"{task.object_name}: {text}"
+                if text not in warned:  # once per sweep, whichever task(s) raised it
+                    warned.add(text)
+                    warnings.warn(text, cat, stacklevel=2)
             bar.update(marker)
 
         if todo:
