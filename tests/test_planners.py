@@ -498,7 +498,9 @@ def test_cli_plan_writes_the_grasp_csv(tmp_path, capsys):
                "--time-limit", "60", "--seed", "3", "--out", str(out)])
     assert rc == 0
     text = capsys.readouterr().out
-    assert "found" in text and re.search(r"stopped_by\s+max_iterations", text), text
+    assert re.search(r"grasps returned\s+25\s+\(found\)", text), text
+    assert re.search(r"stopped by\s+max_iterations\s+\(stopped_by\)", text), text
+    assert re.search(r"concurrent points drawn\s+6\s+\(candidates\)", text), text
     gs = read_grasps(out)
     assert len(gs) == 25 and gs.strategy == "medial_point" and gs.seed == 3
     first = main(["plan", "--object", "box", "--strategy", "medial_point", "--mu", "0.5",
@@ -563,3 +565,29 @@ def test_plan_cli_offers_every_registered_strategy():
     from harness.cli.plan import STRATEGY_CHOICES
     from harness.planners import CONTROLS
     assert STRATEGY_CHOICES == STRATEGIES + CONTROLS
+
+
+def test_cli_plan_with_no_grasps_exits_0_and_says_why(tmp_path, capsys):
+    """mu 0.01 on a box: no concurrent point lies in 4 cones of half-angle 0.57 deg, so the
+    result is empty (a result, exit 0) and one stderr line says why and what to change."""
+    from harness.cli import main
+    out = tmp_path / "g.csv"
+    rc = main(["plan", "--object", "box", "--strategy", "uniform", "--mu", "0.01",
+               "--max-iterations", "5", "--time-limit", "60", "--samples", "200",
+               "--out", str(out)])
+    assert rc == 0 and len(read_grasps(out)) == 0
+    cap = capsys.readouterr()
+    assert re.search(r"points with < 4 cone members\s+5\s+\(empty_points\)", cap.out)
+    assert "wrote 0 grasps" in cap.out
+    err = cap.err.strip().splitlines()
+    assert len(err) == 1, err
+    assert err[0].startswith("harness plan: 0 grasps: --max-iterations 5 ran out")
+    for hint in ("5 of the 5 points tried had < 4 samples", "--samples (now 200)",
+                 "--mu (now 0.01"):
+        assert hint in err[0], err[0]
+    rc = main(["plan", "--object", "box", "--strategy", "random4sp", "--mu", "0.01",
+               "--max-iterations", "4", "--time-limit", "60", "--out", str(out)])
+    assert rc == 0
+    cap = capsys.readouterr()
+    assert re.search(r"random 4-contact candidates\s+4\s+\(candidates\)", cap.out)
+    assert re.search(r"passed Borst's pre-filter\s+\d+\s+\(prefilter_passed\)", cap.out)

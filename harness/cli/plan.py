@@ -143,16 +143,76 @@ def run(args) -> int:
     st = gs.stats
     print(f"object {obj.name}  strategy {cfg.strategy}  mu {cfg.mu:.4g}  samples "
           f"{len(samples)} ({cfg.sample_method}, {cfg.surface})", file=info)
-    for key in ("candidates", "prefilter_passed", "found", "found_total", "time_s",
-                "stopped_by", "centres_tried", "centres_used"):
-        if key not in st:
-            continue
-        val = st[key]
-        print(f"  {key:17s} {val:.3f}" if isinstance(val, float) else f"  {key:17s} {val}",
-              file=info)
+    for label, key, val in stat_lines(st, cfg.strategy):
+        val = f"{val:.3f}" if isinstance(val, float) else str(val)
+        print(f"  {label:30s} {val:>14s}  ({key})", file=info)
+    if len(gs) == 0:
+        # An empty result is a result (exit 0), but say why and what would change it.
+        print(f"harness plan: {empty_hint(st, cfg, len(samples))}", file=sys.stderr)
     if args.out == "-":
         frame.to_csv(sys.stdout, index=False, float_format=CSV_FLOAT_FORMAT)
     else:
         write_csv_atomic(frame, args.out)
-        print(f"wrote {len(gs)} grasps to {args.out}", file=info)
+        print(f"wrote {len(gs)} grasp{'' if len(gs) == 1 else 's'} to {args.out}", file=info)
     return 0
+
+
+# Printed labels of the planner's counters (harness.planners.planner documents the keys):
+# the keys are shared by both planner families but count different things, and
+# "candidates 1 / prefilter_passed 1441792" read as a contradiction to a new user.
+_CONCURRENT_LABELS = {
+    "candidates": "concurrent points drawn",
+    # medial_point: a centre that yields nothing is replaced, each replacement counted here
+    "empty_points": "points with < 4 cone members",
+    "prefilter_passed": "member 4-subsets tested",
+    "centres_tried": "centres tried (with retries)",
+    "centres_used": "medial centres giving grasps",
+}
+_RANDOM_LABELS = {
+    "candidates": "random 4-contact candidates",
+    "prefilter_passed": "passed Borst's pre-filter",
+    "fc_tested": "tested for force closure",
+    "fc_passed": "force closure",
+}
+_COMMON_LABELS = {
+    "found": "grasps returned",
+    "found_total": "distinct grasps found",
+    "time_s": "planning time (s)",
+    "stopped_by": "stopped by",
+}
+_ORDER = ("candidates", "empty_points", "centres_tried", "centres_used", "prefilter_passed",
+          "fc_tested", "fc_passed", "found", "found_total", "time_s", "stopped_by")
+
+
+def stat_lines(stats: dict, strategy: str) -> list[tuple[str, str, object]]:
+    """(label, stats key, value) of the counters worth printing, in reading order."""
+    labels = _RANDOM_LABELS if strategy in ("random4sp", "random") else _CONCURRENT_LABELS
+    labels = labels | _COMMON_LABELS
+    return [(labels[k], k, stats[k]) for k in _ORDER if k in stats and k in labels]
+
+
+def empty_hint(stats: dict, cfg, n_samples: int) -> str:
+    """One line: why a plan returned no grasps (from its counters) and what to change."""
+    stop = stats.get("stopped_by")
+    cand = stats.get("candidates", 0)
+    random = cfg.strategy in ("random4sp", "random")
+    what = "random candidates" if random else "concurrent points"
+    if stop == "time_limit":
+        budget = (f"the time limit (--time-limit {cfg.time_limit_s:g} s) stopped it after "
+                  f"{cand} {what}")
+        more = "a larger --time-limit (or --max-iterations N with a generous --time-limit)"
+    else:
+        budget = f"--max-iterations {cfg.max_iterations} ran out ({cand} {what})"
+        more = "a larger --max-iterations"
+    if random:
+        why = (f"{stats.get('prefilter_passed', 0)} passed Borst's pre-filter, "
+               f"{stats.get('fc_passed', 0)} of {stats.get('fc_tested', 0)} tested were "
+               "force closure")
+    else:
+        tried = stats.get("centres_tried", cand)  # medial_point: retries count too
+        why = (f"{stats.get('empty_points', 0)} of the {tried} points tried had < 4 samples "
+               "whose "
+               f"friction cone contains them, {stats.get('prefilter_passed', 0)} member "
+               "4-subsets tested, none positively spanning")
+    return (f"0 grasps: {budget}; {why}. Try {more}, more --samples (now {n_samples}) or a "
+            f"larger --mu (now {cfg.mu:.4g}: wider friction cones)")
