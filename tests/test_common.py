@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 from types import SimpleNamespace
 
 import numpy as np
@@ -10,6 +11,7 @@ import pytest
 from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
+from harness.core.errors import ConfigError
 from harness.core.testing import assert_arrays_close
 from harness.experiment.common import check_common, epsilon_l1_of, kabsch
 from harness.planners.common import (
@@ -344,3 +346,45 @@ def test_cli_common_end_to_end(tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert rc == 2 and err.count("\n") == 0
     assert err.startswith("harness common: error: no common grasp")
+
+
+def test_no_common_message_says_the_anchors_matched_but_none_was_feasible(rng):
+    """The same grasps on two objects (every anchor matches within the tolerance), but b's
+    grasps all score eps 0 < q_min: the message must not read as a contradiction (anchors
+    reach every object, yet no common grasp) and names the caller's settings."""
+    cfg = CommonConfig(mu=MU, q_min=0.02)
+    p, n = _ellipsoid_grasps(rng, 200)
+    a = _scored_set("a", p, n, 0.05)
+    b = FeasibleSet("b", p, n, np.zeros(len(p)))  # same geometry, none feasible
+    res = find_common([a, b], cfg)
+    assert res.stats["anchors_level_2"] >= len(p) and res.common == ()
+    with pytest.raises(NoCommonGraspError) as cli:
+        check_common(res, cfg)
+    msg = str(cli.value)
+    assert "anchors match grasps of all 2 objects" in msg and "but none is feasible" in msg
+    assert "eps_l1 >= q_min = 0.02" in msg and "b: 0" in msg
+    assert "--q-min" in msg and "--grasps" in msg and "common." not in msg
+    with pytest.raises(NoCommonGraspError) as section:
+        check_common(res, cfg, "config")
+    msg = str(section.value)
+    assert "common.q_min" in msg and "common.grasps" in msg and "--" not in msg
+    unknown = re.escape("wording 'toml' unknown; allowed: cli | config")
+    with pytest.raises(ConfigError, match=unknown):
+        check_common(res, cfg, "toml")
+
+
+def test_no_feasible_grasp_anywhere_names_the_callers_settings(rng):
+    """find_common's 'no object has a feasible grasp' reaches the caller in its wording."""
+    from harness.experiment.common import run_common
+    from harness.geometry.objects import load_object
+    from harness.planners.config import PlanConfig
+    cfg = CommonConfig(mu=MU, q_min=0.5)
+    p, n = _ellipsoid_grasps(rng, 50)
+    objs = [load_object("box"), load_object("sphere")]
+    sets = [FeasibleSet(o.name, p, n, np.zeros(len(p))) for o in objs]
+    for wording, flag in (("cli", "--q-min"), ("config", "common.q_min")):
+        with pytest.raises(NoCommonGraspError) as exc:
+            run_common(objs, PlanConfig(mu=MU), cfg, sets=sets, wording=wording)
+        msg = str(exc.value)
+        assert msg.startswith("no common grasp: no object has a feasible grasp"), msg
+        assert "q_min = 0.5" in msg and flag in msg and "50, 50 candidates" in msg, msg

@@ -145,3 +145,17 @@ def test_harness_run_common_toml_outputs_and_resume(tmp_path, capsys):
     assert main(["run", str(changed), "--output", str(out), "--quiet"]) == 2
     assert "already holds" in capsys.readouterr().err
     assert sorted(p.name for p in cdir.iterdir()) == before
+
+
+def test_no_common_grasp_in_a_sweep_names_the_config_keys(tmp_path, capsys):
+    """Inside `harness run` the hint names the [common] keys, not `harness common`'s flags
+    (q_min 0.9: no grasp of a box or a cylinder is that good, so none is feasible)."""
+    from harness.cli.app import main
+    path = _tiny_config(tmp_path, objects=["box", "cylinder"], q_min=0.9, grasps=200)
+    out = tmp_path / "results"
+    assert main(["run", str(path), "--output", str(out), "--quiet", "--no-report"]) == 0
+    line = capsys.readouterr().out.strip()
+    assert "no common grasp: no object has a feasible grasp" in line, line
+    assert "q_min = 0.9" in line and "common.q_min" in line and "common.grasps" in line
+    assert "--" not in line, line
+    assert "**No common grasp**" in (out / "common" / "common.md").read_text()

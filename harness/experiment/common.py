@@ -221,21 +221,40 @@ def feasible_sets(objects: Sequence, plan, task: CommonTaskConfig,
     return sets, grasps, times
 
 
+# How a hint names the settings a user can change: `harness common`'s flags, or the keys
+# of a [common] section (`harness run`): a hint naming --q-min inside a sweep points to a
+# flag `harness run` does not have.
+HINT_NAMES = {
+    "cli": {"tolerance": "--tolerance", "q_min": "--q-min", "grasps": "--grasps"},
+    "config": {"tolerance": "common.tolerance", "q_min": "common.q_min",
+               "grasps": "common.grasps"},
+}
+
+
+def _hint_names(wording: str) -> dict[str, str]:
+    if wording not in HINT_NAMES:
+        raise ConfigError(f"wording {wording!r} unknown; allowed: {' | '.join(HINT_NAMES)}")
+    return HINT_NAMES[wording]
+
+
 def run_common(objects: Sequence, plan, search: CommonConfig,
                task: CommonTaskConfig = CommonTaskConfig(), scene=None, shake=None,
                progress: Callable[[str], None] | None = None,
-               sets: Sequence[FeasibleSet] | None = None) -> CommonOutcome:
+               sets: Sequence[FeasibleSet] | None = None,
+               wording: str = "cli") -> CommonOutcome:
     """Common grasps of ``objects`` (ObjectModels with distinct names), validated.
 
     plan: PlanConfig (its mu and cone_edges must equal the search's mu and the scoring's);
     search: CommonConfig; scene, shake: SceneConfig / ShakeConfig for the validation
     (None: the defaults, mu from the search). sets: precomputed candidate sets (skip
     planning; used by tests). Raises NoCommonGraspError when no configuration grasps two
-    or more of the objects.
+    or more of the objects; its hint names the settings as ``wording`` says ("cli":
+    `harness common`'s flags, "config": the [common] section's keys, HINT_NAMES).
     """
     import pandas as pd
 
     say = progress or (lambda s: None)
+    hint = _hint_names(wording)
     names = [o.name for o in objects]
     if len(set(names)) != len(names):
         raise ConfigError(f"objects: names must be distinct, got {', '.join(names)}")
@@ -256,9 +275,16 @@ def run_common(objects: Sequence, plan, search: CommonConfig,
                              cone_edges)
 
     t1 = time.perf_counter()
-    result = find_common(sets, search, score=score, progress=say)
+    try:
+        result = find_common(sets, search, score=score, progress=say)
+    except NoCommonGraspError:  # no object has a feasible grasp: the caller's wording
+        raise NoCommonGraspError(
+            f"no common grasp: no object has a feasible grasp (force closure with eps_l1 >= "
+            f"q_min = {search.q_min:g}) among its {', '.join(str(len(s)) for s in sets)} "
+            f"candidates ({', '.join(names)}); try a lower {hint['q_min']} or more "
+            f"{hint['grasps']}") from None
     timings["search_s"] = time.perf_counter() - t1
-    check_common(result, search)
+    check_common(result, search, wording)
     eps = [np.array(e, float) for e in result.eps]
 
     # Best per-object grasp: the best of the scored grasps and a uniform sample.
@@ -322,22 +348,37 @@ def run_common(objects: Sequence, plan, search: CommonConfig,
                          posed, tuple(objects), timings)
 
 
-def check_common(result: CommonResult, search: CommonConfig) -> None:
+def check_common(result: CommonResult, search: CommonConfig, wording: str = "cli") -> None:
     """Raise NoCommonGraspError (one line) when no configuration grasps two or more of
     the objects; a partial cover (some configuration grasps several) is an answer."""
     if not result.common and all(len(c.covers) < 2 for c in result.cover):
-        raise NoCommonGraspError(no_common_message(result, search))
+        raise NoCommonGraspError(no_common_message(result, search, wording))
 
 
-def no_common_message(result: CommonResult, search: CommonConfig) -> str:
-    """One line: why there is no common grasp, and what to try."""
-    feas = ", ".join(f"{n}: {result.stats.get('feasible_' + n, 0)}" for n in result.names)
+def no_common_message(result: CommonResult, search: CommonConfig,
+                      wording: str = "cli") -> str:
+    """One line: why there is no common grasp, and what to try (the settings named as
+    ``wording`` says: "cli" flags or "config" keys, see HINT_NAMES)."""
+    hint = _hint_names(wording)
+    st = result.stats
+    n = len(result.names)
+    feas = ", ".join(f"{k}: {st.get('feasible_' + k, 0)}" for k in result.names)
+    tol = (f"distance_tol = {search.distance_tol:g}, angle_tol = "
+           f"{math.degrees(search.angle_tol_rad):.1f} deg")
+    anchors = int(st.get(f"anchors_level_{n}", 0) or 0)
+    if anchors:
+        # The join found grasps alike on every object; feasibility (eps) decided against
+        # them: the binding setting is q_min (or too few grasps), not the tolerance.
+        return (f"no common grasp: {anchors} anchors match grasps of all {n} objects "
+                f"({', '.join(result.names)}) within the tolerance ({tol}), but none is "
+                f"feasible (eps_l1 >= q_min = {search.q_min:g}) together with its matches "
+                f"on two or more objects (feasible grasps: {feas}); try a lower "
+                f"{hint['q_min']}, more {hint['grasps']}, or a looser {hint['tolerance']}")
     return (f"no common grasp: no configuration grasps two or more of "
-            f"{', '.join(result.names)} within distance_tol = {search.distance_tol:g} and "
-            f"angle_tol = {math.degrees(search.angle_tol_rad):.1f} deg "
-            f"({result.stats.get('pairs', 0)} tolerance pairs in the join; feasible grasps "
-            f"scored with eps_l1 >= {search.q_min:g}: {feas}); try a looser --tolerance, a "
-            f"lower --q-min, more --grasps, or objects of one scale")
+            f"{', '.join(result.names)} within the tolerance ({tol}; "
+            f"{st.get('pairs', 0)} tolerance pairs in the join; feasible grasps with "
+            f"eps_l1 >= {search.q_min:g}: {feas}); try a looser {hint['tolerance']}, a "
+            f"lower {hint['q_min']}, more {hint['grasps']}, or objects of one scale")
 
 
 def _contact_cols(points, normals) -> dict[str, float]:
@@ -694,7 +735,7 @@ def run_common_section(cfg, out_dir: str | Path | None = None, *, resume: bool =
                                          f"(identity {ident})"))
     try:
         outcome = run_common(objects, plan, search, task, scene=scene, shake=shake,
-                             progress=lambda s: say("common: " + s))
+                             progress=lambda s: say("common: " + s), wording="config")
     except NoCommonGraspError as exc:
         write_atomic(cdir / "common.md", f"# Common grasp (seed 001, OCOG)\n\n"
                                          f"Objects: {', '.join(o.name for o in objects)}."

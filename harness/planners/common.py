@@ -526,7 +526,8 @@ def find_common(sets: Sequence[FeasibleSet], config: CommonConfig,
             level_n[(a, b)] = (ia[keep], ib[keep])
     say("common first: " + ", ".join(f"{s.name} {len(r)}" for s, r in zip(sets, full_rows,
                                                                          strict=True))
-        + f" anchors whose matches reach all {n_obj} objects")
+        + f" anchors match grasps of all {n_obj} objects within the tolerance (whether "
+        f"they are feasible, eps_l1 >= q_min = {config.q_min:g}, is checked next)")
 
     def raw_of(pairs: dict) -> list[np.ndarray]:
         """Raw coverage (ignoring eps): which objects each grasp of each object matches."""
@@ -647,7 +648,7 @@ def find_common(sets: Sequence[FeasibleSet], config: CommonConfig,
     coverable = frozenset(best_single)
     if not coverable:
         raise NoCommonGraspError("no object has a feasible grasp (force closure with "
-                                 f"eps_l1 >= q_min = {config.q_min}); lower --q-min or "
+                                 f"eps_l1 >= q_min = {config.q_min:g}); lower q_min or "
                                  "plan more grasps")
     # Greedy cover, evaluating lower levels lazily: an anchor of level L not evaluated yet
     # gains at most min(L, objects left) and covers at most L objects in all, so it cannot
