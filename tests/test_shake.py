@@ -366,3 +366,24 @@ def test_random_directions_are_bounded():
     ShakeConfig(directions="random:1000")
     with pytest.raises(ConfigError, match=r"random:K .* \[1, 1000\]"):
         ShakeConfig(directions="random:10000000")
+
+
+def test_a_grasp_thrown_out_is_dropped_wherever_the_mesh_origin_lies(box):
+    """A planned box grasp and the same grasp on a copy whose mesh origin lies 1.5 m from
+    its centre of mass: the disturbances that throw the box out are 'dropped' on both (the
+    speed limits of a blow-up are for a state that has not left the grasp; before, the
+    far-origin copy read 2 of these 12 ejections as 'unstable'), and what held on one held
+    on the other."""
+    from harness.geometry.objects import mesh_from_arrays
+    from harness.planners import PlanConfig, plan_grasps
+    cfg = PlanConfig(strategy="uniform", samples=200, max_iterations=4, max_grasps=6,
+                     time_limit_s=60.0)
+    gs = plan_grasps(box, box.surface_samples(200, "even", 0), cfg, np.random.default_rng(0))
+    shift = np.array([1.5, 0.0, 0.0])
+    moved = mesh_from_arrays("box", box.vertices + shift, box.faces)
+    kw = dict(magnitudes=(1.0,), control_trial=False)
+    a = _shake(box, _one(gs.points[0], gs.normals[0]), **kw)
+    b = _shake(moved, _one(gs.points[0] + shift, gs.normals[0]), **kw)
+    assert (a.status == "dropped").sum() >= 2  # some disturbances throw the box out
+    assert (a.status != "unstable").all() and (b.status != "unstable").all()
+    assert (a.held.to_numpy() == b.held.to_numpy()).all()

@@ -391,7 +391,16 @@ class _Sim:
         if not (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()):
             return True
         v = d.qvel[self.info.object_dof]
-        lin, ang = v[:3], v[3:]
+        # A free joint's linear velocity is the body frame origin's, its angular velocity is
+        # in the body frame: the blow-up speed is the centre of mass's, or an object whose
+        # mesh origin lies far from its com (a user's mesh at 1.5 m) reads a fast spin as a
+        # blow-up (measured: 55 of 222 box trials went dropped -> unstable).
+        ang = v[3:]
+        body = self.body
+        arm = d.xipos[body] - d.xpos[body]
+        w = d.xmat[body].reshape(3, 3) @ ang
+        lin = v[:3] + np.array([w[1] * arm[2] - w[2] * arm[1], w[2] * arm[0] - w[0] * arm[2],
+                                w[0] * arm[1] - w[1] * arm[0]])
         return bool(math.sqrt(float(lin @ lin)) > self.c.max_speed_mps
                     or math.sqrt(float(ang @ ang)) > self.c.max_angular_speed_rad_s
                     or self._warnings() > 0)
@@ -651,7 +660,22 @@ class _Sim:
             every = c.check_every_steps
             full = done >= n or (done // every) != ((done - k) // every)
             if full and self._bad():
-                unstable = True
+                # An object already past the leave limits with a finite state and no MuJoCo
+                # warning was thrown out of the grasp (fingers striking a fast-spinning box
+                # eject it at > max_speed_mps): dropped, not a blow-up. Measured: the same
+                # box grasps translated 1.5 m from the origin turned 48 of 222 'dropped'
+                # trials 'unstable' (chaotic ejections crossing the speed limit by chance
+                # within one check interval).
+                dx = d.xipos[body] - com_s
+                t = math.sqrt(float(dx @ dx))
+                r = math.degrees(2.0 * math.acos(min(1.0, abs(float(q0 @ d.xquat[body])))))
+                thrown = (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()
+                          and self._warnings() == 0 and math.isfinite(t) and math.isfinite(r)
+                          and (t > leave_t or r > leave_r))
+                if thrown:
+                    max_t, max_r, left = max(max_t, t), max(max_r, r), True
+                else:
+                    unstable = True
                 break
             # (The same arithmetic as np.linalg.norm, _angle_deg and _tips_local, written
             # with array methods: this runs every profile_update_steps steps, and numpy's
