@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from harness.analytic.grip import contact_frames
-from harness.core.errors import SimulationError
+from harness.core.errors import MeshWarning, SimulationError
 from harness.core.grasps import GraspSet, write_grasps
 from harness.core.testing import assert_arrays_close
 from harness.geometry.objects import load_object
@@ -194,6 +194,22 @@ def test_export_scene_is_self_contained_and_keeps_mass(tmp_path):
     assert_arrays_close(model.body_mass, built.body_mass, rtol=1e-9)
     assert_arrays_close(model.body_mass[info.object_body], obj.mass, rtol=1e-9)
     assert model.nkey == 1
+
+
+def test_export_scene_refusals_write_nothing(tmp_path):
+    """A scene MuJoCo cannot compile (a 0.1 mm box: inertia below MuJoCo's floor) and an
+    empty grasp file are one-line SimulationErrors, and no file is left behind."""
+    with pytest.warns(MeshWarning, match="outside hand-held sizes"):
+        tiny = load_object("box", scale=0.001)
+    gs = GraspSet(np.full((1, 4), -1), 0.001 * BOX_P[None], BOX_N[None], object="box")
+    with pytest.raises(SimulationError, match="could not compile the scene"):
+        export_scene(tiny, gs, 0, tmp_path / "tiny", SceneConfig())
+    assert not (tmp_path / "tiny").exists()
+    empty = GraspSet(np.zeros((0, 4), int), np.zeros((0, 4, 3)), np.zeros((0, 4, 3)),
+                     object="box")
+    with pytest.raises(SimulationError, match="no grasps"):
+        export_scene(load_object("box"), empty, 0, tmp_path / "empty", SceneConfig())
+    assert not (tmp_path / "empty").exists()
 
 
 def test_cli_scene(tmp_path):

@@ -432,12 +432,17 @@ def export_scene(obj, grasps, index: int, out_dir: str | Path, config: SceneConf
     import mujoco
     import trimesh
 
+    if len(grasps) == 0:
+        raise SimulationError("the grasp file has no grasps: nothing to export")
     if not 0 <= index < len(grasps):
         raise SimulationError(f"grasp index {index} out of range: the file has "
                               f"{len(grasps)} grasps (use 0..{len(grasps) - 1})")
+    pts, nrm = grasps.points[index], grasps.normals[index]
+    # compile once before anything is written: a scene MuJoCo refuses leaves no files and
+    # gives build_scene's one-line SimulationError, not the compiler's raw ValueError
+    build_scene(obj, pts, nrm, config, grip_force_n, "compliant", decomposition)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    pts, nrm = grasps.points[index], grasps.normals[index]
     spec = build_spec(obj, pts, nrm, config, grip_force_n, "compliant", decomposition)
     spec.modelname = f"grasp_{obj.name}_{int(grasps.grasp_ids[index])}"
     spec.meshdir = str(out.resolve())  # for compiling here; the file says "." (relative)
