@@ -3,7 +3,8 @@
 Protocol per grasp (values and reasons: docs/protocol.md):
 
 0. **geometry**: each planned contact is compared with the collision geometry (the CoACD
-   parts): signed distance and normal angle. Over ``geometry_tol_m`` /
+   parts): signed distance and normal angle. Over max(``geometry_tol_m``,
+   ``geometry_tol_rho`` x rho) /
    ``geometry_tol_deg`` => ``geometry_mismatch`` (the simulation would test the parts, not
    the planned grasp); the trials are not run.
 1. **approach** (object welded to the world): the fingertips start ``approach_gap_m``
@@ -153,7 +154,8 @@ class ShakeConfig:
     settle_translation_tol_m: float = 0.001   # settle: larger of this and ...
     settle_translation_tol_rho: float = 0.05  # ... this x rho (measured sag: docs)
     settle_rotation_tol_deg: float = 3.0     # measured max 2.06 deg (cup, gravity on)
-    geometry_tol_m: float = 0.002        # planned contact vs collision parts: distance ...
+    geometry_tol_m: float = 0.002        # planned contact vs collision parts: distance,
+    geometry_tol_rho: float = 0.02       # the larger of this and this x rho (large meshes) ...
     geometry_tol_deg: float = 15.0       # ... and normal angle
     jam_force_ratio: float = 2.0         # a tip force > this x the per-finger limit: jammed
     friction_use: float = 0.9            # balanced forces stay within this fraction of mu
@@ -224,6 +226,7 @@ class ShakeConfig:
         _real(self, "settle_translation_tol_rho", 0.0, 1.0, lo_open=False)
         _real(self, "settle_rotation_tol_deg", 0.0, 180.0)
         _real(self, "geometry_tol_m", 0.0, 1.0)
+        _real(self, "geometry_tol_rho", 0.0, 1.0, lo_open=False)
         _real(self, "geometry_tol_deg", 0.0, 180.0)
         _real(self, "jam_force_ratio", 1.0, 1e6)
         _real(self, "friction_use", 0.0, 1.0, hi_open=True)
@@ -860,13 +863,15 @@ def shake_grasps(obj, grasps, scene: SceneConfig | None = None,
         gid = int(grasps.grasp_ids[g])
         pts, nrm = grasps.points[g], grasps.normals[g]
         dirs, labels = disturbance_directions(shake, gid)
+        # CoACD's errors grow with the object: the distance limit is relative past ~10 cm
+        geo_tol_m = max(shake.geometry_tol_m, shake.geometry_tol_rho * rho)
         caps = _capacities(pts, nrm, com, rho, scene.mu, dirs, scene, shake)
         dist, ang = geometry_agreement(pts, nrm, planes)
         i_d = int(np.argmax(np.abs(dist)))
         base = {"grasp_id": gid, "controller": shake.controller, "finger": shake.finger,
                 "profile": shake.profile, "geometry_distance_m": float(dist[i_d]),
                 "geometry_angle_deg": float(np.max(ang))}
-        if np.max(np.abs(dist)) > shake.geometry_tol_m or np.max(ang) > shake.geometry_tol_deg:
+        if np.max(np.abs(dist)) > geo_tol_m or np.max(ang) > shake.geometry_tol_deg:
             rec = {"status": "geometry_mismatch", "unstable": False,
                    "settle_translation_m": math.nan, "settle_rotation_deg": math.nan,
                    "grip_force_min_n": math.nan, "grip_force_max_n": math.nan,

@@ -1,0 +1,37 @@
+"""docs/protocol.md's parameter table names every field of the simulation protocol's two
+configs (ShakeConfig, SceneConfig) and nothing else, so a new or renamed parameter cannot
+go undocumented (each row gives the default and the reason for it)."""
+
+from __future__ import annotations
+
+import dataclasses
+import re
+from pathlib import Path
+
+from harness.sim.scene import SceneConfig
+from harness.sim.shake import ShakeConfig
+
+DOC = Path(__file__).resolve().parents[1] / "docs" / "protocol.md"
+
+
+def _table_names() -> list[str]:
+    text = DOC.read_text()
+    table = text.split("## Parameters", 1)[1]
+    names = []
+    for line in table.splitlines():
+        if not line.startswith("| `"):
+            if names and not line.startswith("|"):
+                break
+            continue
+        first = line.split("|")[1]
+        names += re.findall(r"`([a-z_0-9]+)`", first)
+    return names
+
+
+def test_parameter_table_matches_the_configs():
+    fields = {f.name for c in (ShakeConfig, SceneConfig) for f in dataclasses.fields(c)}
+    names = _table_names()
+    assert len(names) == len(set(names)), "a parameter has two rows"
+    rows = set(names)
+    assert not fields - rows, f"undocumented in docs/protocol.md: {sorted(fields - rows)}"
+    assert not rows - fields, f"rows for parameters that do not exist: {sorted(rows - fields)}"
