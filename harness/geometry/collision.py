@@ -246,7 +246,7 @@ def check_grasps_on_collision_surface(obj, grasps, parts, tol_rel: float | None 
     normal angle, degrees.
     """
     from harness.core.errors import GraspSurfaceError
-    from harness.geometry.objects import NORMAL_TOL_DEG, SURFACE_TOL_REL
+    from harness.geometry.objects import NORMAL_TOL_DEG, SURFACE_TOL_REL, first_bad_contact
     tol_rel = SURFACE_TOL_REL if tol_rel is None else float(tol_rel)
     angle_tol_deg = NORMAL_TOL_DEG if angle_tol_deg is None else float(angle_tol_deg)
     g = len(grasps)
@@ -263,10 +263,7 @@ def check_grasps_on_collision_surface(obj, grasps, parts, tol_rel: float | None 
     bad = ~(dist_rel <= tol_rel) | ~(ang <= angle_tol_deg)   # NaN is bad
     if not bad.any():
         return dist_rel, ang
-    r = int(np.flatnonzero(bad.any(axis=1))[0])
-    k = int(np.flatnonzero(bad[r])[0])
-    gid = int(grasps.grasp_ids[r]) if getattr(grasps, "grasp_ids", None) is not None else r
-    where = f"{source}: row {r + 1} (grasp_id {gid}), contact {k}"
+    r, k, where = first_bad_contact(bad, grasps, source)
     if not dist_rel[r, k] <= tol_rel:
         raise GraspSurfaceError(f"{where} (columns p{k}_x..p{k}_z) is "
                                 f"{float(d.reshape(g, 4)[r, k]):.4g} m from the collision "

@@ -750,6 +750,15 @@ def closest_point_on_mesh(mesh, points) -> tuple[np.ndarray, np.ndarray, np.ndar
 # ---------------------------------------------------------------------------------------
 # grasps against the object
 # ---------------------------------------------------------------------------------------
+def first_bad_contact(bad: np.ndarray, grasps, source: str) -> tuple[int, int, str]:
+    """(row, contact, "<source>: row R (grasp_id G), contact K") of the first True in
+    ``bad`` (G, 4): where an on-surface check's message points."""
+    r = int(np.flatnonzero(bad.any(axis=1))[0])
+    k = int(np.flatnonzero(bad[r])[0])
+    gid = int(grasps.grasp_ids[r]) if getattr(grasps, "grasp_ids", None) is not None else r
+    return r, k, f"{source}: row {r + 1} (grasp_id {gid}), contact {k}"
+
+
 def check_grasps_on_surface(obj: ObjectModel, grasps, tol_rel: float = SURFACE_TOL_REL,
                             angle_tol_deg: float = NORMAL_TOL_DEG,
                             source: str = "grasps") -> tuple[np.ndarray, np.ndarray]:
@@ -789,10 +798,7 @@ def check_grasps_on_surface(obj: ObjectModel, grasps, tol_rel: float = SURFACE_T
     bad = (dist_rel > tol_rel) | (ang > angle_tol_deg)
     if not bad.any():
         return dist_rel, ang
-    r = int(np.flatnonzero(bad.any(axis=1))[0])
-    k = int(np.flatnonzero(bad[r])[0])
-    gid = int(grasps.grasp_ids[r]) if getattr(grasps, "grasp_ids", None) is not None else r
-    where = f"{source}: row {r + 1} (grasp_id {gid}), contact {k}"
+    r, k, where = first_bad_contact(bad, grasps, source)
     if dist_rel[r, k] > tol_rel:
         d = float(dist_rel[r, k] * obj.rho)
         _, d_mm, _ = index.closest(pts.reshape(g, 4, 3)[r] * 1e-3)
