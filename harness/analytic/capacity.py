@@ -102,16 +102,11 @@ def capacity_bracket(points, normals, com, rho: float, mu: float, directions,
     "column_generation" (the slower reference); other arguments as
     :func:`direction_capacity`.
     """
-    if model not in MODELS:
-        raise HarnessError(f"model = {model!r} is unknown; allowed: {', '.join(MODELS)}")
     if cone not in CONES:
         raise HarnessError(f"cone = {cone!r} is unknown; allowed: {', '.join(CONES)}")
     if method not in METHODS:
         raise HarnessError(f"method = {method!r} is unknown; allowed: {', '.join(METHODS)}")
-    mu = check_mu(mu)
-    rho = float(rho)
-    if not (np.isfinite(rho) and rho > 0):
-        raise HarnessError(f"rho = {rho} must be a finite length > 0 (m)")
+    mu, rho = _check_problem((model,), mu, rho)
     m = int(cone_edges)
     if m < 3:
         raise HarnessError(f"cone_edges = {m} is out of range; allowed: >= 3")
@@ -145,6 +140,17 @@ def capacity_bracket(points, normals, com, rho: float, mu: float, directions,
     return lo, hi
 
 
+def _check_problem(models, mu, rho) -> tuple[float, float]:
+    """Validated (mu, rho) for a capacity call; each of ``models`` must be in MODELS."""
+    for model in models:
+        if model not in MODELS:
+            raise HarnessError(f"model = {model!r} is unknown; allowed: {', '.join(MODELS)}")
+    rho = float(rho)
+    if not (np.isfinite(rho) and rho > 0):
+        raise HarnessError(f"rho = {rho} must be a finite length > 0 (m)")
+    return check_mu(mu), rho
+
+
 def circular_capacities(points, normals, com, rho: float, mu: float, directions,
                         models: tuple[str, ...] = MODELS,
                         rtol: float = IPM_RTOL) -> dict[str, np.ndarray]:
@@ -161,13 +167,7 @@ def circular_capacities(points, normals, com, rho: float, mu: float, directions,
     """
     rtol = _check_rtol(rtol)
     models = tuple(models)
-    for model in models:
-        if model not in MODELS:
-            raise HarnessError(f"model = {model!r} is unknown; allowed: {', '.join(MODELS)}")
-    mu = check_mu(mu)
-    rho = float(rho)
-    if not (np.isfinite(rho) and rho > 0):
-        raise HarnessError(f"rho = {rho} must be a finite length > 0 (m)")
+    mu, rho = _check_problem(models, mu, rho)
     pts = np.asarray(points, float)
     nrm = np.asarray(normals, float)
     if pts.ndim != 3 or pts.shape[1:] != (4, 3) or nrm.shape != pts.shape:
