@@ -858,13 +858,16 @@ def shake_grasps(obj, grasps, scene: SceneConfig | None = None,
     rho = float(sobj.rho)
     com = np.asarray(sobj.center_mass, float)
     weight = float(sobj.mass) * GRAVITY_MPS2 / shake.grip_force_n        # grip units
+    # CoACD's errors grow with the object: the distance limit is relative past ~10 cm
+    geo_tol_m = max(shake.geometry_tol_m, shake.geometry_tol_rho * rho)
     rows: list[dict] = []
     for g in range(len(grasps)):
         gid = int(grasps.grasp_ids[g])
         pts, nrm = grasps.points[g], grasps.normals[g]
         dirs, labels = disturbance_directions(shake, gid)
-        # CoACD's errors grow with the object: the distance limit is relative past ~10 cm
-        geo_tol_m = max(shake.geometry_tol_m, shake.geometry_tol_rho * rho)
+        # capacities one grasp at a time (one interior-point batch per grasp): a grasp's
+        # values then do not depend on which other grasps are shaken with it (--limit,
+        # task splits), which a batch over all grasps would not promise
         caps = _capacities(pts, nrm, com, rho, scene.mu, dirs, scene, shake)
         dist, ang = geometry_agreement(pts, nrm, planes)
         i_d = int(np.argmax(np.abs(dist)))
