@@ -88,7 +88,7 @@ def refinement_before_after(fc, runs: int):
     the circular eps_l1 over the grasps ``fc`` (see fc_wrenches)."""
     from harness.analytic import exact
     from harness.analytic.hull import inradius_rebuild
-    from harness.analytic.linf import LINF_TOL, eps_linf_one, minkowski_support
+    from harness.analytic.linf import LINF_TOL, eps_linf_batch, eps_linf_one, minkowski_support
 
     def linf_new(x):
         return eps_linf_one(x[4].reshape(4, 8, 6), x[5])
@@ -107,14 +107,21 @@ def refinement_before_after(fc, runs: int):
     def ex_cut(x):  # the certified cutting planes on the incremental hull (the fallback)
         return exact.eps_exact_certified(x[0], x[1], x[2], x[3], 0.5, x[4], "l1", x[5])
 
+    def linf_batch(items):  # what scoring uses: all the grasps' hulls in lock step
+        w = np.stack([x[4] for x in items]).reshape(len(items), 4, 8, 6)
+        return list(eps_linf_batch(w, [x[5] for x in items]))
+
     out = {}
     for name, new, olds, items in (
-            ("eps_linf", linf_new, {"qhull rebuild per round": linf_old}, fc[0]),
+            ("eps_linf", linf_batch, {"one grasp at a time from the L1 hull (eps_linf_one)":
+                                      linf_new, "qhull rebuild per round": linf_old}, fc[0]),
             ("exact eps_l1", ex_new, {"certified cutting planes, incremental hull": ex_cut,
                                       "qhull rebuild per round": ex_old}, fc[1])):
         tn, to = [], {label: [] for label in olds}
+        whole = new is linf_batch
         for _ in range(runs):
-            dt, a = timed(lambda new=new, items=items: [new(x) for x in items])
+            dt, a = timed(lambda new=new, items=items, whole=whole: new(items) if whole
+                          else [new(x) for x in items])
             tn.append(dt)
             for label, old in olds.items():
                 dt, b = timed(lambda old=old, items=items: [old(x) for x in items])
@@ -178,7 +185,8 @@ def main() -> None:
           f"{statistics.median(ratios):.2f}x (target >= 3x)")
     fc = fc_wrenches(batch, l1_scores, max(args.per_fc, args.exact_fc))
     targets = {"eps_linf": "target <= 3 ms and >= 10x", "exact eps_l1": "target <= 5 ms"}
-    methods = {"eps_linf": "incremental hull", "exact eps_l1": "active-set Newton"}
+    methods = {"eps_linf": "simplex starts, 64 hulls in lock step",
+               "exact eps_l1": "active-set Newton"}
     for name, (new, olds, rel, k) in refinement_before_after(
             (fc[:args.per_fc], fc[:args.exact_fc]), args.runs).items():
         vs = ", ".join(f"{old:.2f} ms ({label}): {old / new:.1f}x" for label, old in olds.items())

@@ -33,13 +33,18 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from harness.analytic.hull import FC_TOL, inradius, qhull
-from harness.analytic.linf import LINF_TOL, eps_linf_one
+from harness.analytic.linf import LINF_TOL, LinfRefiner, simplex_start
 from harness.analytic.wrench import primitive_wrenches
 from harness.core.errors import ConfigError
 
 DUPLICATE_TOL = 1e-9  # contacts closer than this * rho are the same contact
 RANK_TOL = 1e-9  # singular values below this * the largest one count as zero
 SCREEN_ITERS = 24  # Gilbert iterations for the cheap rejection (tuned in benchmarks/metrics.py)
+# grasps per block of the scoring loop: progress is reported per block, and each block's
+# FC grasps join the eps_linf refinement (LinfRefiner: 64 hulls in lock step, kept full
+# across blocks; a block only hands over its grasps' wrenches and start simplices, the L1
+# hulls themselves, ~100 kB each, are not kept)
+SCORE_BLOCK = 256
 EXACT_ROUNDS = 400  # refinement rounds for the circular-cone epsilon (lower bound after)
 
 REASONS = ("force_closure", "not_force_closure", "rank_deficient", "duplicate_contacts",
@@ -250,6 +255,18 @@ def _score(points, normals, com, rho, cfg: ScoreConfig, keys, progress) -> Grasp
         circ_cand = np.zeros(g, bool)
         circ_cand[todo[~_separated(w_out)]] = True
     total, done = len(todo), 0
+    # eps_linf: each block's FC grasps join one refinement (see SCORE_BLOCK), from a start
+    # simplex taken from the grasp's L1 hull here
+    linf = LinfRefiner() if e_inf is not None else None
+    linf_k: list[int] = []
+    linf_start: list[np.ndarray | None] = []
+
+    def feed_linf():
+        if linf_k:
+            linf.feed(linf_k, w[linf_k].reshape(len(linf_k), 4, m, 6), linf_start)
+            linf_k.clear()
+            linf_start.clear()
+
     for k in todo:
         e, v, hull, why = _hull_epsilon(w[k], cfg.wants("volume"))
         reason[k] = why
@@ -261,7 +278,8 @@ def _score(points, normals, com, rho, cfg: ScoreConfig, keys, progress) -> Grasp
             if vol is not None:
                 vol[k] = v
             if e_inf is not None:
-                e_inf[k] = eps_linf_one(w[k].reshape(4, m, 6), hull)
+                linf_k.append(int(k))
+                linf_start.append(simplex_start(w[k], hull))
             if want_exact:
                 e_ex[k] = exact.eps_exact_one(pts[k], nrm[k], com, rho, cfg.mu, w[k],
                                               "l1", hull)
@@ -269,9 +287,23 @@ def _score(points, normals, com, rho, cfg: ScoreConfig, keys, progress) -> Grasp
                     e_ex_inf[k] = exact.eps_exact_one(pts[k], nrm[k], com, rho, cfg.mu, w[k],
                                                       "linf", hull)
         done += 1
-        if progress is not None and (done % 200 == 0 or done == total):
-            progress(done, total)
+        if done % SCORE_BLOCK == 0 or done == total:
+            feed_linf()
+            if done == total:
+                for key, value in linf.finish().items() if linf is not None else ():
+                    e_inf[key] = value
+            if progress is not None:
+                progress(done, total)
     if want_exact:
+        # most candidates are not FC with circular cones either: where the disks' support
+        # in the normal of an inscribed-hull facet that has the origin outside is negative,
+        # the origin is outside the circular GWS too (216 of 300 candidates of a benchmark
+        # batch, certain, ~0.1 ms each), so only the rest go to the cutting planes
+        for k in np.flatnonzero(circ_only):
+            hull = not_fc_hulls.get(int(k))
+            if hull is not None and exact.separated_by_facets(pts[k], nrm[k], com, rho,
+                                                              cfg.mu, hull):
+                circ_only[k] = False
         for k in np.flatnonzero(circ_only):
             hull = not_fc_hulls.get(int(k))
             e_ex[k] = exact.eps_exact_one(pts[k], nrm[k], com, rho, cfg.mu, w[k], "l1", hull)
