@@ -164,6 +164,29 @@ def test_grasp_fc_only_with_circular_cones_gets_positive_eps(box):
     assert (s.eps_l1_exact[out] == 0).all()
 
 
+def test_facet_screen_rejects_only_grasps_not_fc_with_circular_cones(box):
+    """exact.separated_by_facets (the shortcut for grasps not FC with the inscribed
+    polygon) against the certified cutting planes on every such candidate of a pool: it
+    rejects many, and never one the circular cones make force closure."""
+    rng = np.random.default_rng(11)
+    p, n = random_grasps(box, 1500, rng)
+    fc_in = force_closure(p, n, box.center_mass, box.rho, 0.5)
+    fc_out = force_closure(p, n, box.center_mass, box.rho, 0.5 / np.cos(np.pi / 8))
+    cand = np.flatnonzero(~fc_in & fc_out)
+    w = primitive_wrenches(p[cand], n[cand], box.center_mass, box.rho, 0.5, 8)
+    rejected, fc_circ = [], []
+    for k in range(len(cand)):
+        hull = qhull(w[k])
+        rejected.append(exact.separated_by_facets(p[cand[k]], n[cand[k]], box.center_mass,
+                                                  box.rho, 0.5, hull))
+        e = exact.eps_exact_certified(p[cand[k]], n[cand[k]], box.center_mass, box.rho, 0.5,
+                                      w[k], "l1", hull)
+        fc_circ.append(e > 1e-9)
+    rejected, fc_circ = np.array(rejected), np.array(fc_circ)
+    assert fc_circ.any() and rejected.any()  # both kinds present: the test can fail
+    assert not (rejected & fc_circ).any()
+
+
 def test_exact_invariant_under_rigid_motion_and_scaling(box, rng):
     p, n = fc_grasps(box, 4, rng)
     c = box.center_mass

@@ -73,6 +73,20 @@ def linf_support(r, n_in, mu, rho):
     return support
 
 
+def separated_by_facets(points: np.ndarray, normals: np.ndarray, com: np.ndarray,
+                        rho: float, mu: float, hull) -> bool:
+    """True where a facet of ``hull`` (an inscribed polygon's L1 hull that does not hold
+    the origin) has a normal u in which the circular-cone GWS's support h(u) < 0: the
+    origin is then outside it too (eps = 0). points, normals (4, 3), outward normals."""
+    eq = hull.equations
+    u = eq[eq[:, -1] >= 0, :-1]  # facets with the origin on or beyond their outer side
+    if not len(u):
+        return False
+    h, _ = disk_support(u, np.asarray(points, float) - np.asarray(com, float),
+                        -np.asarray(normals, float), mu, rho)
+    return bool((h.max(axis=1) < -1e-12).any())
+
+
 def eps_exact_one(points: np.ndarray, normals: np.ndarray, com: np.ndarray, rho: float,
                   mu: float, start: np.ndarray, model: str = "l1", hull=None,
                   tol: float = EXACT_TOL) -> float:
