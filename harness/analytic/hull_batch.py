@@ -45,10 +45,12 @@ class HullBatch:
     def __init__(self, g: int, d: int = 6, capacity: int = 2048, max_points: int = 160):
         self.g, self.d, self.C, self.Q = int(g), int(d), int(capacity), int(max_points) + d + 1
         C, Q = self.C, self.Q
-        self.simp = np.zeros((g * C, d), np.int64)
-        self.nbr = np.zeros((g * C, d), np.int64)
-        self.nrm = np.zeros((g * C, d))
-        self.off = np.full(g * C, np.inf)
+        # slots at or past a hull's nxt are never read before a new facet writes them, so
+        # the facet arrays start uninitialised (pages only touched as hulls grow)
+        self.simp = np.empty((g * C, d), np.int64)
+        self.nbr = np.empty((g * C, d), np.int64)
+        self.nrm = np.empty((g * C, d))
+        self.off = np.empty(g * C)
         self.pts = np.zeros((g * Q, d))
         self.npts = np.zeros(g, np.int64)
         self.nxt = np.zeros(g, np.int64)  # next unused facet slot of each hull (local)
@@ -114,9 +116,9 @@ class HullBatch:
         C = C0
         while C < need and C < MAX_CAPACITY:
             C *= 2
-        for name, fill in (("simp", 0), ("nbr", 0), ("nrm", 0.0), ("off", np.inf)):
+        for name in ("simp", "nbr", "nrm", "off"):
             a = getattr(self, name)
-            b = np.full((G, C) + a.shape[1:], fill, a.dtype)
+            b = np.empty((G, C) + a.shape[1:], a.dtype)
             b[:, :C0] = a.reshape((G, C0) + a.shape[1:])
             setattr(self, name, b.reshape((G * C,) + a.shape[1:]))
         self.nbr = (self.nbr // C0) * C + self.nbr % C0

@@ -133,7 +133,7 @@ class LinfRefiner:
         self.queue[:0] = lots[::-1]
         if self.H is None and lots:
             g = min(self.slots, len(lots))
-            self.H = HullBatch(g, 6, capacity=512, max_points=LINF_MAX_ROUNDS)
+            self.H = HullBatch(g, 6, capacity=2048, max_points=LINF_MAX_ROUNDS)
             self.slot_key = np.full(g, -1, np.int64)  # the grasp in each slot (-1: empty)
             self.slot_w = [None] * g
             self.upper = np.full(g, np.inf)
