@@ -23,6 +23,7 @@ median of --runs runs, and the largest relative difference between the two.
 from __future__ import annotations
 
 import argparse
+import gc
 import statistics
 import time
 
@@ -154,21 +155,39 @@ def main() -> None:
             "FC + eps_l1 + eps_linf": ScoreConfig(metrics=("l1", "linf")),
             f"default set {','.join(ScoreConfig().metrics)}": ScoreConfig()}
     times = {k: [] for k in [*sets, "plain qhull loop"]}
-    ratios = []
+    ratios, ratios_linf = [], []
+    # each run times the four object by object, in a shuffled order per object (seeded),
+    # after a garbage collection, and sums: this machine has slow phases of tens of
+    # seconds (the same work measured 4-20 % apart within one run on 2026-12-18), and
+    # timing the four over each object's ~1,100 grasps in turn puts all four in the same
+    # phases, where timing each over the whole batch did not
+    order_rng = np.random.default_rng(args.seed)
+    names = [*sets, "plain qhull loop"]
     for r in range(args.runs):
-        for name, cfg in sets.items():
-            dt, out = timed(lambda cfg=cfg: scored(batch, cfg))
-            times[name].append(dt)
-            if name == "FC + eps_l1":
-                eps = np.concatenate([s.eps_l1 for s in out])
-                l1_scores = out
-        t0, ref = timed(lambda: baseline(batch))
-        times["plain qhull loop"].append(t0)
+        tot = dict.fromkeys(names, 0.0)
+        l1_scores, refs = [], []
+        for item in batch:
+            for name in order_rng.permutation(names):
+                gc.collect()
+                if name == "plain qhull loop":
+                    dt, out = timed(lambda item=item: baseline([item]))
+                    refs.append(out)
+                else:
+                    dt, out = timed(lambda cfg=sets[name], item=item: scored([item], cfg))
+                    if name == "FC + eps_l1":
+                        l1_scores += out
+                tot[name] += dt
+        for name in names:
+            times[name].append(tot[name])
+        eps = np.concatenate([s.eps_l1 for s in l1_scores])
+        ref = np.concatenate(refs)
+        t0 = tot["plain qhull loop"]
         diff = float(np.abs(eps - ref).max())
         if not diff <= 1e-9:
             raise SystemExit(f"run {r}: batched and baseline disagree by {diff:.3g} (> 1e-9)")
         dflt = times[list(sets)[-1]][-1]
         ratios.append(t0 / dflt)
+        ratios_linf.append(t0 / times["FC + eps_l1 + eps_linf"][-1])
         print(f"run {r}: " + ", ".join(f"{k} {n / v[-1]:.0f}/s" for k, v in times.items())
               + f", loop/default {t0 / dflt:.2f}x, max |diff| {diff:.1e}, "
               f"FC {np.mean(eps > 0):.1%}", flush=True)
@@ -182,7 +201,9 @@ def main() -> None:
         times["FC + eps_l1"])
     print(f"  eps_linf alone: {(lt - l1) / max(nfc, 1) * 1e3:.2f} ms per FC grasp (target <= 3)")
     print(f"  default set vs plain loop (median of per-run ratios): "
-          f"{statistics.median(ratios):.2f}x (target >= 3x)")
+          f"{statistics.median(ratios):.2f}x (target >= 3x; per run "
+          f"{min(ratios):.2f}-{max(ratios):.2f}x); FC + eps_l1 + eps_linf vs plain loop "
+          f"{statistics.median(ratios_linf):.2f}x")
     fc = fc_wrenches(batch, l1_scores, max(args.per_fc, args.exact_fc))
     targets = {"eps_linf": "target <= 3 ms and >= 10x", "exact eps_l1": "target <= 5 ms"}
     methods = {"eps_linf": "simplex starts, 64 hulls in lock step",
