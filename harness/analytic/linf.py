@@ -2,10 +2,12 @@
 
 The Linf GWS is the Minkowski sum of the four pyramids conv({0} u {w_ij}_j); its support
 function is ``h(u) = sum_i max(0, max_j w_ij . u)``. Its full hull (9^4 = 6561 sums, ~4e5
-facets in 6-D) takes seconds per grasp, so eps is found by harness.analytic.hull.inradius
-from the L1 hull the force-closure test already built (conv{w_ij} lies inside the Linf
-GWS), refining the nearest facets with Minkowski support points until the certified
-relative gap is below metrics.LINF_TOL.
+facets in 6-D) takes seconds per grasp, so eps is found by refining an inner hull with
+Minkowski support points until the certified relative gap is below LINF_TOL. Scoring uses
+:class:`LinfRefiner`: a start simplex per grasp (:func:`simplex_start`) and 64 grasps'
+hulls grown in lock step (harness.analytic.hull_batch; docs/metrics.md, "eps_Linf in lock
+step"). :func:`eps_linf_one` is the one-grasp form from the L1 hull the force-closure test
+built (harness.analytic.hull.inradius), and the fallback for any grasp the batch leaves.
 """
 
 from __future__ import annotations
@@ -56,15 +58,20 @@ def simplex_start(w: np.ndarray, l1_hull) -> np.ndarray | None:
     hull (so in the Linf GWS) and 0 = (q + t sum x_i / 6) / (1 + t) with every weight
     positive, so the origin is strictly inside. w (4 m, 6) the grasp's wrenches."""
     eq = l1_hull.equations
-    first = int(np.argmax(eq[:, -1]))
-    for j in [first, *np.argsort(-eq[:, -1])[1:4]]:
-        F = l1_hull.points[l1_hull.simplices[j]]
+    def independent(j):
         # the facet's plane misses the origin, so affinely independent = linearly: |det|
         # against the product of the row lengths (Hadamard's bound, 1 when orthogonal)
-        if abs(np.linalg.det(F)) > 1e-9 * np.prod(np.sqrt(np.einsum("ij,ij->i", F, F))):
-            break
-    else:
-        return None
+        F = l1_hull.points[l1_hull.simplices[j]]
+        return F, abs(np.linalg.det(F)) > 1e-9 * np.prod(np.sqrt(np.einsum("ij,ij->i", F, F)))
+
+    F, ok = independent(int(np.argmax(eq[:, -1])))
+    if not ok:  # rare: the next three nearest
+        for j in np.argsort(-eq[:, -1])[1:4]:
+            F, ok = independent(j)
+            if ok:
+                break
+        else:
+            return None
     c = F.mean(axis=0)
     # the ray x = -t c meets facet n . x = off at t = off / (-n . c), for n . c < 0
     nc = eq[:, :-1] @ c
