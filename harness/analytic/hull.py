@@ -141,6 +141,22 @@ def _inradius_incremental(hull, support: Support, tol: float, max_rounds: int,
     return (certified() or 0.0) if b > 0 else 0.0
 
 
+def ridge_normals(nf: np.ndarray, ng: np.ndarray, dp: np.ndarray, dist_f: np.ndarray):
+    """Unit normals of the new facets joining a point p to horizon ridges (beneath-beyond).
+
+    Ridge between visible facet f (unit normal nf, p at distance dist_f beyond it) and
+    hidden facet g (ng); dp = p minus a ridge vertex. The new normal is orthogonal to the
+    ridge, so it lies in the plane of nf and ng: ``(ng . dp) nf - dist_f ng`` (no solve).
+    Returns (n (h, d), thin (h,) bool): thin where f and g are nearly coplanar and the
+    combination loses digits (|n| <= THIN |dp|; those rows are left unnormalised and the
+    caller solves them from the facet's vertices)."""
+    n = np.einsum("ij,ij->i", ng, dp)[:, None] * nf - dist_f[:, None] * ng
+    ln = np.sqrt(np.einsum("ij,ij->i", n, n))
+    thin = ln <= THIN * np.sqrt(np.einsum("ij,ij->i", dp, dp))
+    n /= np.where(thin, 1.0, ln)[:, None]
+    return n, thin
+
+
 class IncrementalHull:
     """Simplicial convex hull of points in R^d kept under point insertion (beneath-beyond,
     e.g. Edelsbrunner, "Algorithms in Combinatorial Geometry", 1987, ch. 8).
@@ -223,11 +239,7 @@ class IncrementalHull:
                 raise _HullBroken("horizon too small")
             R = self.simp[f[:, None], self.others[ki]]  # the ridge: f's vertices but ki's
             dp = p - self.pts[R[:, 0]]
-            nf, ng = self.nrm[f], self.nrm[g]
-            n = np.einsum("ij,ij->i", ng, dp)[:, None] * nf - dist[f][:, None] * ng
-            ln = np.sqrt(np.einsum("ij,ij->i", n, n))
-            thin = ln <= THIN * np.sqrt(np.einsum("ij,ij->i", dp, dp))
-            n /= np.where(thin, 1.0, ln)[:, None]
+            n, thin = ridge_normals(self.nrm[f], self.nrm[g], dp, dist[f])
             if not thin.any():
                 break
             # f and g nearly coplanar (dense points on a curved body): the combination loses

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from harness.analytic.hull import CHECK_TOL, THIN, VIS_TOL
+from harness.analytic.hull import CHECK_TOL, VIS_TOL, ridge_normals
 
 # random 29-bit labels of a hull's point slots: a ridge's key is the sum of its four
 # vertices' labels (as in IncrementalHull, which uses 64 bits); pairs are matched per hull
@@ -202,11 +202,7 @@ class HullBatch:
         Rg = R + (gr * Q)[:, None]
         pr = pg[gr]
         dp = pr - self.pts[Rg[:, 0]]
-        nf, ng = self.nrm[f], self.nrm[gf]
-        n = np.einsum("ij,ij->i", ng, dp)[:, None] * nf - distv[fi][:, None] * ng
-        ln = np.sqrt(np.einsum("ij,ij->i", n, n))
-        thin = ln <= THIN * np.sqrt(np.einsum("ij,ij->i", dp, dp))
-        n /= np.where(thin, 1.0, ln)[:, None]
+        n, thin = ridge_normals(self.nrm[f], self.nrm[gf], dp, distv[fi])
         if thin.any():
             # nearly coplanar f and g: the normal from the facet's own vertices (as in
             # IncrementalHull.add); p in the ridge's affine hull is degenerate here
