@@ -75,7 +75,7 @@ def linf_support(r, n_in, mu, rho):
 
 def separated_by_facets(points: np.ndarray, normals: np.ndarray, com: np.ndarray,
                         rho: float, mu: float, hull) -> bool:
-    """True where a facet of ``hull`` (an inscribed polygon's L1 hull that does not hold
+    """True when a facet of ``hull`` (an inscribed polygon's L1 hull that does not hold
     the origin) has a normal u in which the circular-cone GWS's support h(u) < 0: the
     origin is then outside it too (eps = 0). points, normals (4, 3), outward normals."""
     eq = hull.equations

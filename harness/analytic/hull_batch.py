@@ -43,6 +43,8 @@ class HullBatch:
     """
 
     def __init__(self, g: int, d: int = 6, capacity: int = 2048, max_points: int = 160):
+        if not 1 <= g <= 127:  # add() packs the hull index into 7 bits of its sort key
+            raise ValueError(f"g = {g}: HullBatch holds 1 to 127 hulls")
         self.g, self.d, self.C, self.Q = int(g), int(d), int(capacity), int(max_points) + d + 1
         C, Q = self.C, self.Q
         # slots at or past a hull's nxt are never read before a new facet writes them, so
@@ -73,7 +75,7 @@ class HullBatch:
         n = len(hulls)
         if x.shape != (n, k, d):
             raise ValueError(f"simplices must be ({n}, {k}, {d}), got {x.shape}")
-        self.off[self._rows(hulls)[0]] = np.inf
+        self.off[self._rows(hulls)[0]] = np.inf  # the slot's old facets
         self.pts.reshape(self.g, Q, d)[hulls, :k] = x
         self.npts[hulls] = k
         self.nxt[hulls] = k
@@ -125,23 +127,21 @@ class HullBatch:
         self.C = C
 
     def _rows(self, hulls: np.ndarray):
-        """(slots, hull of each) of the facet slots in use (below ``nxt``) of ``hulls``."""
+        """(slots, hull of each, where each hull's run starts) of the facet slots in use
+        (below ``nxt``) of ``hulls``, hull by hull."""
         cnt = self.nxt[hulls]
-        total = int(cnt.sum())
         rg = np.repeat(hulls, cnt)
         start = np.concatenate([[0], np.cumsum(cnt)[:-1]])
-        rows = rg * self.C + np.arange(total) - np.repeat(start, cnt)
-        return rows, rg
+        rows = rg * self.C + np.arange(int(cnt.sum())) - np.repeat(start, cnt)
+        return rows, rg, start
 
     def nearest(self, hulls: np.ndarray):
         """(offset, unit normal) of the facet nearest the origin of each hull in ``hulls``."""
-        rows, rg = self._rows(hulls)
+        rows, _, start = self._rows(hulls)
         off = self.off[rows]
-        cnt = self.nxt[hulls]
-        start = np.concatenate([[0], np.cumsum(cnt)[:-1]])
         lo = np.minimum.reduceat(off, start)
         # the first slot of each hull at its minimum (ties: the lowest slot, as argmin)
-        at = np.flatnonzero(off == np.repeat(lo, cnt))
+        at = np.flatnonzero(off == np.repeat(lo, self.nxt[hulls]))
         first = at[np.searchsorted(at, start)]
         return lo, self.nrm[rows[first]]
 
@@ -174,7 +174,7 @@ class HullBatch:
         added = np.zeros(len(hulls), bool)
         if not len(hulls):
             return added
-        rows, rg = self._rows(hulls)  # every facet slot in use of these hulls
+        rows, rg, _ = self._rows(hulls)  # every facet slot in use of these hulls
         pg = np.zeros((G, d))
         pg[hulls] = p
         tolg = np.zeros(G)
@@ -235,6 +235,8 @@ class HullBatch:
         hr = self.labels[R]
         keys = (hr.sum(axis=1)[:, None] - hr).ravel()
         h = len(f)
+        if h * (d - 1) >= 1 << 24:  # rows past the 24 bits of the sort key: not here
+            bad[ins] = True
         kg = np.repeat(gr, d - 1)
         pack = np.sort((kg << 56) | (keys << 24) | np.arange(h * (d - 1)))
         gs = pack >> 56

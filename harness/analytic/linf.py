@@ -114,20 +114,24 @@ class LinfRefiner:
     """
 
     def __init__(self, tol: float | None = None, slots: int = LINF_SLOTS):
+        from harness.analytic.hull_batch import HullBatch
+
         self.tol = LINF_TOL if tol is None else float(tol)
-        self.slots = int(slots)
-        self.H = None  # made at the first feed, no larger than it needs (small calls)
+        # the facet arrays start uninitialised: a refiner that gets few grasps (or none)
+        # costs no more for its 64 slots
+        self.H = HullBatch(int(slots), 6, capacity=2048, max_points=LINF_MAX_ROUNDS)
+        self.slot_key = np.full(self.H.g, -1, np.int64)  # the grasp in each slot (-1: empty)
+        self.slot_w: list = [None] * self.H.g
+        self.upper = np.full(self.H.g, np.inf)
         self.queue: list = []  # (key, w (k, m, 6), simplex), taken from the end
         self.left: list = []  # (key, w) for eps_linf_one
         self.out: dict[int, float] = {}
 
     def feed(self, keys, w: np.ndarray, starts) -> None:
         """Queue grasps ``keys`` (ints, returned by finish) with wrenches w (n, k, m, 6)
-        and starts as for :func:`eps_linf_batch`; refines while more than a batch waits."""
-        from harness.analytic.hull_batch import HullBatch
-
+        and starts as for :func:`eps_linf_batch`; refines while every slot can be kept
+        busy (the rest waits for the next lot or :meth:`finish`)."""
         w = np.asarray(w, float)
-        n = len(w)
         lots = []
         for key, x, s in zip(keys, w, starts, strict=True):
             flat = x.reshape(-1, 6)
@@ -138,25 +142,17 @@ class LinfRefiner:
             else:
                 lots.append((int(key), x, s))
         self.queue[:0] = lots[::-1]
-        if self.H is None and lots:
-            g = min(self.slots, len(lots))
-            self.H = HullBatch(g, 6, capacity=2048, max_points=LINF_MAX_ROUNDS)
-            self.slot_key = np.full(g, -1, np.int64)  # the grasp in each slot (-1: empty)
-            self.slot_w = [None] * g
-            self.upper = np.full(g, np.inf)
-        if n and self.H is not None:
-            self._run(until_waiting=self.H.g)
+        self._run(drain=False)
 
     def finish(self) -> dict[int, float]:
         """Refine everything queued; {key: eps_linf} of every grasp fed."""
-        if self.H is not None:
-            self._run(until_waiting=0, drain=True)
+        self._run(drain=True)
         for key, x in self.left:
             self.out[key] = eps_linf_one(x, None, self.tol)
         self.left.clear()
         return self.out
 
-    def _run(self, until_waiting: int, drain: bool = False) -> None:
+    def _run(self, drain: bool) -> None:
         H, tol = self.H, self.tol
         while True:
             # fill the empty slots (and those whose hull broke) with the next grasps
@@ -169,9 +165,8 @@ class LinfRefiner:
                 self.upper[slots] = np.inf
                 H.reset(slots, np.stack([t[2] for t in take]))
             act = np.flatnonzero(self.slot_key >= 0)
-            if not len(act) or (not drain and len(self.queue) < until_waiting
-                                and len(act) < H.g):
-                return
+            if not len(act) or (not drain and len(act) < H.g):
+                return  # (the refill above left slots empty: the queue is empty)
             self._round(act, tol)
 
     def _round(self, act: np.ndarray, tol: float) -> None:

@@ -289,8 +289,8 @@ def _score(points, normals, com, rho, cfg: ScoreConfig, keys, progress) -> Grasp
         done += 1
         if done % SCORE_BLOCK == 0 or done == total:
             feed_linf()
-            if done == total:
-                for key, value in linf.finish().items() if linf is not None else ():
+            if done == total and linf is not None:
+                for key, value in linf.finish().items():
                     e_inf[key] = value
             if progress is not None:
                 progress(done, total)
@@ -303,9 +303,7 @@ def _score(points, normals, com, rho, cfg: ScoreConfig, keys, progress) -> Grasp
             hull = not_fc_hulls.get(int(k))
             if hull is not None and exact.separated_by_facets(pts[k], nrm[k], com, rho,
                                                               cfg.mu, hull):
-                circ_only[k] = False
-        for k in np.flatnonzero(circ_only):
-            hull = not_fc_hulls.get(int(k))
+                continue  # eps_l1_exact stays 0
             e_ex[k] = exact.eps_exact_one(pts[k], nrm[k], com, rho, cfg.mu, w[k], "l1", hull)
             if e_ex_inf is not None and e_ex[k] > FC_TOL:
                 e_ex_inf[k] = exact.eps_exact_one(pts[k], nrm[k], com, rho, cfg.mu, w[k],
