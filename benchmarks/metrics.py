@@ -6,15 +6,17 @@ the built-in objects, mu = 0.5, m = 8 cone edges. Baseline, measured in the same
 same grasps: a Python loop doing one scipy ConvexHull per grasp (joggled on a qhull error),
 eps = -max facet offset; batched eps_l1 must agree with it grasp by grasp to 1e-9. Prints
 grasps/s (median of --runs runs) of: FC + eps_l1, + eps_linf, the default ScoreConfig set,
-the plain loop; and, on the first --subset grasps (they cost ~0.3 s per FC grasp), the
-circular-cone exact eps and robust (K = 25). Ratio = loop time / default-set time.
+the plain loop; and, on the first --subset grasps spread over the objects, the
+circular-cone exact eps and robust (K = 25), beyond FC + eps_l1 per FC grasp (median of
+--runs runs, the three in a shuffled order each run). Ratio = loop time / default-set time.
 
-Before / after of the refinement (harness.analytic.hull): on the FC grasps (the first
---per-fc of them; exact: the first --exact-fc), eps_linf and the circular eps_l1 alone, each
-grasp's L1 hull given, with the incremental inner hull (`inradius`, what scoring uses) and
-with the previous qhull-rebuild-per-round loop (`inradius_rebuild`, its old batch sizes; for
-the exact metric also the certified cutting planes on the incremental hull, its fallback),
-median of --runs runs, and the largest relative difference between the two.
+Before / after (alone, each grasp's L1 hull given, median of --runs runs, and the largest
+relative difference to the last reference): on the first --per-fc FC grasps, eps_linf with
+64 hulls in lock step vs the one-grasp refinement (`eps_linf_one`) and the previous
+qhull-rebuild-per-round loop (`inradius_rebuild`); on the first --exact-fc, the exact
+circular eps_l1 with every grasp of an object in one lock-step Newton call
+(`eps_l1_exact_batch`, what scoring uses) vs one grasp at a time (`eps_exact_one`) and the
+certified cutting planes on the incremental hull (its fallback).
 
     python benchmarks/metrics.py [--grasps 10000] [--runs 5] [--subset 300] [--per-fc 200]
                                  [--exact-fc 20] [--clock wall|cpu]
@@ -98,15 +100,21 @@ def refinement_before_after(fc, runs: int):
         w = x[4].reshape(4, 8, 6)
         return inradius_rebuild(x[4], minkowski_support(w), LINF_TOL, batch=12, hull=x[5])
 
-    def ex_new(x):
+    def ex_one(x):  # one grasp at a time (what every call did before 2026-12-19)
         return exact.eps_exact_one(x[0], x[1], x[2], x[3], 0.5, x[4], "l1", x[5])
-
-    def ex_old(x):  # the first loop: 4 facets per qhull rebuild
-        sup = exact.l1_support(np.asarray(x[0]) - x[2], -np.asarray(x[1]), 0.5, x[3])
-        return inradius_rebuild(x[4], sup, exact.EXACT_TOL, batch=4, hull=x[5])
 
     def ex_cut(x):  # the certified cutting planes on the incremental hull (the fallback)
         return exact.eps_exact_certified(x[0], x[1], x[2], x[3], 0.5, x[4], "l1", x[5])
+
+    def ex_batch(items):  # what scoring uses: the grasps of one object in one call
+        out = []
+        for com in {tuple(x[2]) for x in items}:
+            part = [x for x in items if tuple(x[2]) == com]
+            out += list(zip(part, exact.eps_l1_exact_batch(
+                np.array([x[0] for x in part]), np.array([x[1] for x in part]), part[0][2],
+                part[0][3], 0.5, [x[4] for x in part], [x[5] for x in part]), strict=True))
+        order = {id(x): v for x, v in out}
+        return [order[id(x)] for x in items]
 
     def linf_batch(items):  # what scoring uses: all the grasps' hulls in lock step
         w = np.stack([x[4] for x in items]).reshape(len(items), 4, 8, 6)
@@ -116,10 +124,11 @@ def refinement_before_after(fc, runs: int):
     for name, new, olds, items in (
             ("eps_linf", linf_batch, {"one grasp at a time from the L1 hull (eps_linf_one)":
                                       linf_new, "qhull rebuild per round": linf_old}, fc[0]),
-            ("exact eps_l1", ex_new, {"certified cutting planes, incremental hull": ex_cut,
-                                      "qhull rebuild per round": ex_old}, fc[1])):
+            ("exact eps_l1", ex_batch, {"one grasp at a time (eps_exact_one)": ex_one,
+                                        "certified cutting planes, incremental hull": ex_cut},
+             fc[1])):
         tn, to = [], {label: [] for label in olds}
-        whole = new is linf_batch
+        whole = new in (linf_batch, ex_batch)
         for _ in range(runs):
             dt, a = timed(lambda new=new, items=items, whole=whole: new(items) if whole
                           else [new(x) for x in items])
@@ -207,7 +216,7 @@ def main() -> None:
     fc = fc_wrenches(batch, l1_scores, max(args.per_fc, args.exact_fc))
     targets = {"eps_linf": "target <= 3 ms and >= 10x", "exact eps_l1": "target <= 5 ms"}
     methods = {"eps_linf": "simplex starts, 64 hulls in lock step",
-               "exact eps_l1": "active-set Newton"}
+               "exact eps_l1": "active-set Newton, an object's grasps in lock step"}
     for name, (new, olds, rel, k) in refinement_before_after(
             (fc[:args.per_fc], fc[:args.exact_fc]), args.runs).items():
         vs = ", ".join(f"{old:.2f} ms ({label}): {old / new:.1f}x" for label, old in olds.items())
@@ -217,13 +226,25 @@ def main() -> None:
     per = max(1, args.subset // len(batch))
     sub = [(o, gs.subset(np.arange(min(per, len(gs))))) for o, gs in batch]
     ns = sum(len(gs) for _, gs in sub)
-    base_t, base = timed(lambda: scored(sub, ScoreConfig(metrics=("l1",))))
-    nfc_s = int(sum(s.force_closure.sum() for s in base))
-    for name, cfg in (("exact (circular eps_l1)", ScoreConfig(metrics=("exact",))),
-                      ("robust K=25", ScoreConfig(metrics=("robust",)))):
-        dt, out = timed(lambda cfg=cfg: scored(sub, cfg))
-        print(f"  {name:34s} {ns / dt:9.1f} grasps/s on {ns} grasps ({nfc_s} FC), "
-              f"{(dt - base_t) / max(nfc_s, 1) * 1e3:.1f} ms per FC grasp beyond FC + eps_l1"
+    slow = {"FC + eps_l1": ScoreConfig(metrics=("l1",)),
+            "exact (circular eps_l1)": ScoreConfig(metrics=("exact",)),
+            "robust K=25": ScoreConfig(metrics=("robust",))}
+    st = {k: [] for k in slow}
+    for _ in range(args.runs):  # each run: the three in a shuffled order (seeded)
+        for name in order_rng.permutation(list(slow)):
+            gc.collect()
+            dt, out = timed(lambda cfg=slow[name]: scored(sub, cfg))
+            st[name].append(dt)
+            if name == "FC + eps_l1":
+                nfc_s = int(sum(s.force_closure.sum() for s in out))
+            elif name.startswith("exact"):
+                nfx = int(sum(s.fc_exact.sum() for s in out))
+    for name in list(slow)[1:]:
+        per = [(a - b) / max(nfc_s, 1) * 1e3 for a, b in zip(st[name], st["FC + eps_l1"],
+                                                               strict=True)]
+        print(f"  {name:34s} {ns / statistics.median(st[name]):9.1f} grasps/s on {ns} grasps "
+              f"({nfc_s} FC, {nfx} FC with circular cones), {statistics.median(per):.1f} ms "
+              f"per FC grasp beyond FC + eps_l1 (median; runs {min(per):.1f}-{max(per):.1f})"
               + (" (target <= 5)" if name.startswith("exact") else ""))
 
 

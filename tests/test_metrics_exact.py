@@ -187,6 +187,106 @@ def test_facet_screen_rejects_only_grasps_not_fc_with_circular_cones(box):
     assert not (rejected & fc_circ).any()
 
 
+@pytest.fixture(scope="module")
+def circular_candidates():
+    """Grasps not FC with the inscribed 8-gon, not separated from the origin by the
+    circumscribed one nor by the facet screen (those the exact metric must decide), from
+    random grasps on five objects: (obj, points (4, 3), normals, inscribed wrenches, hull)."""
+    rng = np.random.default_rng(7)
+    out = []
+    for name in ("box", "cone", "torus", "ellipsoid", "cup"):
+        obj = load_object(name)
+        p, n = random_grasps(obj, 700, rng)
+        fc_in = force_closure(p, n, obj.center_mass, obj.rho, 0.5)
+        fc_out = force_closure(p, n, obj.center_mass, obj.rho, 0.5 / np.cos(np.pi / 8))
+        cand = np.flatnonzero(~fc_in & fc_out)
+        w = primitive_wrenches(p[cand], n[cand], obj.center_mass, obj.rho, 0.5, 8)
+        for k, c in enumerate(cand):
+            hull = qhull(w[k])
+            if not exact.separated_by_facets(p[c], n[c], obj.center_mass, obj.rho, 0.5, hull):
+                out.append((obj, p[c], n[c], w[k], hull))
+    return out
+
+
+def test_exact_decides_circular_only_candidates_as_the_cutting_planes_do(circular_candidates):
+    """On every candidate: the same FC verdict as the certified cutting planes and the same
+    eps to 1e-6, and Newton itself answers the FC ones (after the push-out makes the inner
+    hull hold the origin), so none waits for the cutting planes."""
+    got, cert, newton = [], [], []
+    for obj, p, n, w, hull in circular_candidates:
+        got.append(exact.eps_l1_exact_batch(p[None], n[None], obj.center_mass, obj.rho, 0.5,
+                                            [w], [hull])[0])
+        cert.append(exact.eps_exact_certified(p, n, obj.center_mass, obj.rho, 0.5, w, "l1",
+                                              hull))
+        newton.append(exact.eps_l1_newton(p - obj.center_mass, -n, 0.5, obj.rho, w, hull))
+    got, cert = np.array(got), np.array(cert)
+    fc = cert > 1e-9
+    assert fc.sum() >= 3 and (~fc).sum() >= 3, "both kinds present: the test can fail"
+    assert ((got > 1e-9) == fc).all()
+    assert_arrays_close(got[fc], cert[fc], rtol=1e-6)
+    assert (got[~fc] <= 1e-9).all()
+    answered = np.array([x is not None for x in newton])
+    assert answered[fc].mean() >= 0.9
+    # a Newton answer is h at a unit direction: never below eps (the certified value is a
+    # lower bound within EXACT_TOL of it)
+    assert (np.array([x for x in newton if x is not None])
+            >= cert[answered] * (1 - 1e-12) - 1e-15).all()
+
+
+def test_exact_does_not_depend_on_the_batch(circular_candidates, rng):
+    """eps_l1_exact_batch (all starts in lock step) gives each grasp the same float alone,
+    in a batch and shuffled, FC grasps and circular-only candidates mixed; and
+    score_grasps over 300 grasps at once equals it in lots of 37."""
+    box = load_object("box")
+    p, n = fc_grasps(box, 30, rng)
+    w = list(primitive_wrenches(p, n, box.center_mass, box.rho, 0.5, 8))
+    hulls = [qhull(x) for x in w]
+    cand = [x for x in circular_candidates if x[0].name == "box"]
+    assert len(cand) >= 3
+    p = np.concatenate([p, np.array([x[1] for x in cand])])
+    n = np.concatenate([n, np.array([x[2] for x in cand])])
+    w += [x[3] for x in cand]
+    hulls += [x[4] for x in cand]
+    whole = exact.eps_l1_exact_batch(p, n, box.center_mass, box.rho, 0.5, w, hulls)
+    assert_finite(whole)
+    perm = rng.permutation(len(p))
+    shuffled = np.empty_like(whole)
+    shuffled[perm] = exact.eps_l1_exact_batch(p[perm], n[perm], box.center_mass, box.rho, 0.5,
+                                              [w[i] for i in perm], [hulls[i] for i in perm])
+    alone = [exact.eps_exact_one(p[i], n[i], box.center_mass, box.rho, 0.5, w[i], hull=hulls[i])
+             for i in range(0, len(p), 4)]
+    assert np.array_equal(whole, shuffled)
+    assert np.array_equal(whole[::4], alone)
+    q, m = random_grasps(box, 300, rng)
+    at_once = score_grasps(q, m, box.center_mass, box.rho, EXACT).eps_l1_exact
+    lots = np.concatenate([score_grasps(q[i:i + 37], m[i:i + 37], box.center_mass, box.rho,
+                                        EXACT).eps_l1_exact for i in range(0, 300, 37)])
+    assert (at_once > 0).sum() >= 50
+    assert np.array_equal(at_once, lots)
+
+
+def test_push_out_proves_inside_or_outside_of_a_ball():
+    """hull.push_out on a ball of radius 1 about c (support h(u) = c.u + 1) from a small
+    simplex on its boundary side: c = 0 holds the origin (the grown hull's vertices hold it
+    too), |c| = 2 does not (a direction with h <= 0 proves it)."""
+    from harness.analytic.hull import push_out
+
+    rng = np.random.default_rng(5)
+    for c, want in ((np.zeros(6), "inside"), (np.r_[2.0, np.zeros(5)], "outside")):
+        def support(u, c=c):
+            return u @ c + 1.0, (c + u)[:, None]
+
+        d = np.r_[1.0, np.zeros(5)] + 0.1 * rng.normal(size=(7, 6))
+        start = c + 0.9 * d / np.linalg.norm(d, axis=1, keepdims=True)
+        state, pts = push_out(start, support)
+        assert state == want
+        if want == "inside":
+            assert (-qhull(pts).equations[:, -1]).min() > 0
+            assert (np.linalg.norm(pts - c, axis=1) <= 1 + 1e-9).all()  # points of the ball
+        else:
+            assert pts is None
+
+
 def test_exact_invariant_under_rigid_motion_and_scaling(box, rng):
     p, n = fc_grasps(box, 4, rng)
     c = box.center_mass

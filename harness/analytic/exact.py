@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from harness.analytic.hull import FC_TOL, inradius, qhull
+from harness.analytic.hull import FC_TOL, inradius, push_out, qhull
 
 EXACT_TOL = 1e-7  # certified relative gap between lower and upper bound (issue: 1e-6)
 
@@ -93,16 +93,33 @@ def eps_exact_one(points: np.ndarray, normals: np.ndarray, com: np.ndarray, rho:
     """eps of one grasp with circular cones; ``start`` (n, 6): wrenches inside the GWS
     (e.g. an inscribed polygon's), ``hull`` their ready hull if any.
 
-    L1: :func:`eps_l1_newton` (a KKT point of min h on the unit sphere; 4.4x faster in CPU
-    time on 150 benchmark FC grasps, docs/metrics.md), with the certified cutting planes
-    of :func:`eps_exact_certified` wherever it does not answer; Linf: the cutting planes."""
-    r = np.asarray(points, float) - np.asarray(com, float)
-    n_in = -np.asarray(normals, float)
+    L1: :func:`eps_l1_exact_batch` of this grasp alone (the same float as in any batch);
+    Linf: the cutting planes of :func:`eps_exact_certified`."""
     if model == "l1":
-        e = eps_l1_newton(r, n_in, mu, rho, start, hull)
-        if e is not None:
-            return e
+        return float(eps_l1_exact_batch(np.asarray(points, float)[None],
+                                        np.asarray(normals, float)[None], com, rho, mu,
+                                        [start], [hull], tol)[0])
     return eps_exact_certified(points, normals, com, rho, mu, start, model, hull, tol)
+
+
+def eps_l1_exact_batch(points: np.ndarray, normals: np.ndarray, com: np.ndarray, rho: float,
+                       mu: float, starts, hulls=None, tol: float = EXACT_TOL) -> np.ndarray:
+    """(G,) circular-cone eps_l1 of G grasps on one object: points, normals (G, 4, 3)
+    (outward normals), ``starts`` per grasp (n, 6) wrenches inside its GWS and ``hulls``
+    their ready hulls (or None). :func:`eps_l1_newton_batch` (active-set Newton, all the
+    grasps' starts in lock step: 2.8x faster than one grasp at a time on 120 benchmark FC
+    grasps, 5.5x than the cutting planes; docs/metrics.md), with the certified cutting
+    planes of :func:`eps_exact_certified` for each grasp it does not answer. A grasp's
+    value does not depend on the others in the call."""
+    points, normals = np.asarray(points, float), np.asarray(normals, float)
+    com = np.asarray(com, float)
+    hulls = [None] * len(points) if hulls is None else list(hulls)
+    fast = eps_l1_newton_batch(points - com, -normals, mu, rho, starts, hulls)
+    out = np.empty(len(points))
+    for j, e in enumerate(fast):
+        out[j] = e if e is not None else eps_exact_certified(
+            points[j], normals[j], com, rho, mu, starts[j], "l1", hulls[j], tol)
+    return out
 
 
 def eps_exact_certified(points: np.ndarray, normals: np.ndarray, com: np.ndarray, rho: float,
@@ -133,57 +150,78 @@ INACTIVE, CURVED, FLAT = 0, 1, 2  # a contact's part in the touching face: none,
 
 @dataclass(frozen=True)
 class Disks:
-    """The k disks of unit-normal-force wrenches of one grasp, as ``C_i + mu B_i tau``,
-    |tau| <= 1: ``C`` (k, 6) = W_i n_i and ``B`` (k, 6, 2) = W_i [t1, t2] with ``W_i f =
-    (f, r_i x f / rho)``, so ``h_i(u) = C_i . u + mu |B_i^T u|`` (B_i^T u: a_i's
-    tangential coordinates). ``Bm`` (6, 2k) and ``Bb`` (2k, 6k, block diagonal) hold B
-    for the two products every Newton step makes."""
+    """The k disks of unit-normal-force wrenches of G grasps, as ``C_i + mu B_i tau``,
+    |tau| <= 1: ``C`` (G, k, 6) = W_i n_i and ``B`` (G, k, 6, 2) = W_i [t1, t2] with ``W_i f
+    = (f, r_i x f / rho)``, so ``h_i(u) = C_i . u + mu |B_i^T u|`` (B_i^T u: a_i's
+    tangential coordinates); ``mu`` (G,). Every product is row by row (einsum over one
+    grasp's own rows, no matrix product across grasps), so a grasp's values are the same
+    floats alone or among any others (tests/test_metrics_exact.py)."""
 
     C: np.ndarray
     B: np.ndarray
-    Bm: np.ndarray
-    Bb: np.ndarray
-    mu: float
+    mu: np.ndarray
 
     @classmethod
-    def of(cls, r: np.ndarray, n_in: np.ndarray, mu: float, rho: float) -> Disks:
-        """From contact points minus the reference point r (k, 3) (m), inward unit normals
-        n_in (k, 3) and the torque scale rho (m). Any orthonormal tangents: h does not
-        depend on the choice (crosses written out: numpy's cross costs 0.1 ms a call)."""
-        n = n_in / np.linalg.norm(n_in, axis=1, keepdims=True)
+    def of(cls, r: np.ndarray, n_in: np.ndarray, mu, rho) -> Disks:
+        """From contact points minus the reference point r (k, 3) or (G, k, 3) (m), inward
+        unit normals n_in (same shape), mu and the torque scale rho (m), each a number or
+        (G,). Any orthonormal tangents: h does not depend on the choice (crosses written
+        out: numpy's cross costs 0.1 ms a call)."""
+        r, n_in = np.asarray(r, float), np.asarray(n_in, float)
+        if r.ndim == 2:
+            r, n_in = r[None], n_in[None]
+        g = len(r)
+        rho = np.broadcast_to(np.asarray(rho, float), (g,))
+        n = n_in / np.linalg.norm(n_in, axis=-1, keepdims=True)
         # t1: the world axis least aligned with n, made orthogonal to it
-        e = np.eye(3)[np.argmin(np.abs(n), axis=1)]
-        t1 = e - np.einsum("ij,ij->i", e, n)[:, None] * n
-        t1 /= np.linalg.norm(t1, axis=1, keepdims=True)
+        e = np.eye(3)[np.argmin(np.abs(n), axis=-1)]
+        t1 = e - np.einsum("gij,gij->gi", e, n)[..., None] * n
+        t1 /= np.linalg.norm(t1, axis=-1, keepdims=True)
         t2 = _cross(n, t1)
-        f = np.stack([n, t1, t2], axis=1)  # (k, 3, 3): forces n, t1, t2
-        w = np.concatenate([f, _cross(np.broadcast_to(r[:, None], f.shape), f) / rho], axis=-1)
-        C, B = w[:, 0], np.swapaxes(w[:, 1:], 1, 2)
-        k = len(C)
-        Bb = np.zeros((2 * k, 6 * k))
-        for i in range(k):
-            Bb[2 * i:2 * i + 2, 6 * i:6 * i + 6] = B[i].T
-        return cls(C, B, B.transpose(1, 0, 2).reshape(6, 2 * k), Bb, float(mu))
+        f = np.stack([n, t1, t2], axis=2)  # (G, k, 3, 3): forces n, t1, t2
+        w = np.concatenate([f, _cross(np.broadcast_to(r[:, :, None], f.shape), f)
+                            / rho[:, None, None, None]], axis=-1)
+        return cls(np.ascontiguousarray(w[:, :, 0]), np.ascontiguousarray(
+            np.swapaxes(w[:, :, 1:], 2, 3)), np.broadcast_to(np.asarray(mu, float), (g,)).copy())
 
-    def terms(self, u: np.ndarray):
-        """For directions u (q, 6): h (q, k), support points p (q, k, 6), curvature
-        directions g (q, k, 6), |B^T u| (q, k; 1 where 0) and B^T u (q, k, 2). The Hessian
-        of h_i is ``mu / |B_i^T u| g_i g_i^T`` (rank one: the disk's rim curvature)."""
-        q, k = len(u), len(self.C)
-        al = (u @ self.Bm).reshape(q, k, 2)
-        na = np.sqrt(np.einsum("qij,qij->qi", al, al))
-        safe = np.where(na > 1e-300, na, 1.0)
-        ah = al / safe[..., None]
-        h = u @ self.C.T + self.mu * na
-        p = self.C + self.mu * (ah.reshape(q, 2 * k) @ self.Bb).reshape(q, k, 6)
-        perp = ah[..., ::-1] * np.array([-1.0, 1.0])
-        g = (perp.reshape(q, 2 * k) @ self.Bb).reshape(q, k, 6)
-        return h, p, g, safe, al
+    def take(self, g: int) -> Disks:
+        """Grasp g alone."""
+        return Disks(self.C[g:g + 1], self.B[g:g + 1], self.mu[g:g + 1])
 
-    def h(self, u: np.ndarray) -> np.ndarray:
-        """(q, k) per-contact support values for directions u (q, 6)."""
-        al = (u @ self.Bm).reshape(len(u), len(self.C), 2)
-        return u @ self.C.T + self.mu * np.sqrt(np.einsum("qij,qij->qi", al, al))
+    def terms(self, u: np.ndarray, gi: np.ndarray | None = None):
+        """For directions u (q, 6) of grasps gi (q,) (default: grasp 0): :func:`_terms`."""
+        gi = np.zeros(len(u), int) if gi is None else gi
+        return _terms(u, self.C[gi], self.B[gi], self.mu[gi])
+
+    def h_of(self, g: int, u: np.ndarray) -> np.ndarray:
+        """(q, k) support values of grasp g alone for directions u (q, 6): one matrix
+        product (5x faster than :meth:`h` on a hull's ~1,000 facet normals)."""
+        k = self.C.shape[1]
+        al = (u @ self.B[g].transpose(1, 0, 2).reshape(6, 2 * k)).reshape(len(u), k, 2)
+        return u @ self.C[g].T + self.mu[g] * np.sqrt(np.einsum("qij,qij->qi", al, al))
+
+    def h(self, u: np.ndarray, gi: np.ndarray | None = None) -> np.ndarray:
+        """(q, k) per-contact support values for directions u (q, 6) of grasps gi."""
+        gi = np.zeros(len(u), int) if gi is None else gi
+        al = np.einsum("qa,qkaj->qkj", u, self.B[gi])
+        return (np.einsum("qa,qka->qk", u, self.C[gi])
+                + self.mu[gi, None] * np.sqrt(np.einsum("qij,qij->qi", al, al)))
+
+
+def _terms(u, C, B, mu):
+    """For directions u (q, 6) and each row's disks C (q, k, 6), B (q, k, 6, 2), mu (q,):
+    h (q, k), support points p (q, k, 6), curvature directions g (q, k, 6), |B^T u| (q, k;
+    1 where 0) and B^T u (q, k, 2). The Hessian of h_i is ``mu / |B_i^T u| g_i g_i^T``
+    (rank one: the disk's rim curvature)."""
+    al = np.einsum("qa,qkaj->qkj", u, B)
+    na = np.sqrt(np.einsum("qij,qij->qi", al, al))
+    safe = np.where(na > 1e-300, na, 1.0)
+    ah = al / safe[..., None]
+    m = mu[:, None]
+    h = np.einsum("qa,qka->qk", u, C) + m * na
+    p = C + m[..., None] * np.einsum("qkaj,qkj->qka", B, ah)
+    g = np.einsum("qkaj,qkj->qka", B, ah[..., ::-1] * np.array([-1.0, 1.0]))
+    return h, p, g, safe, al
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -193,28 +231,47 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
                      a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]], axis=-1)
 
 
-def _residual(D: Disks, u, t, nu, md, la, be, terms):
-    """KKT residual (q, 8 + 3k) of :func:`newton_l1`'s system at the given state."""
+def _residual(C, B, u, t, nu, md, la, be, terms):
+    """KKT residual (q, 8 + 3k) of :func:`newton_l1`'s system at the given state (each
+    row's disks C, B as in :func:`_terms`)."""
     h, p, g, na, al = terms
     cur, flat, off = md == CURVED, md == FLAT, md == INACTIVE
     lc = np.where(off, 0.0, la)
-    k = len(D.C)
+    k = C.shape[1]
     r0 = 8 + 3 * np.arange(k)
     R = np.empty((len(u), 8 + 3 * k))
     R[:, :6] = (np.einsum("qi,qia->qa", np.where(cur, lc, 0.0), p)
-                + np.where(flat, lc, 0.0) @ D.C
-                + np.where(flat[..., None], be, 0.0).reshape(len(u), -1) @ D.Bm.T
+                + np.einsum("qi,qia->qa", np.where(flat, lc, 0.0), C)
+                + np.einsum("qij,qiaj->qa", np.where(flat[..., None], be, 0.0), B)
                 - nu[:, None] * u)
     R[:, 6] = lc.sum(axis=1) - 1.0
     R[:, 7] = 0.5 * (np.einsum("qa,qa->q", u, u) - 1.0)
-    R[:, r0] = np.where(off, la, np.where(flat, u @ D.C.T, h) - t[:, None])
+    R[:, r0] = np.where(off, la, np.where(flat, np.einsum("qa,qia->qi", u, C), h) - t[:, None])
     R[:, r0[:, None] + [1, 2]] = np.where(flat[..., None], al, be)
     return R
 
 
+def _solve(J: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """Newton steps -J^-1 R, matrix by matrix: LU where J is regular, least squares where
+    LU meets an exact zero pivot (a singular face), so one matrix's step never depends on
+    the others in the stack."""
+    try:
+        return np.linalg.solve(J, -R[..., None])[..., 0]
+    except np.linalg.LinAlgError:
+        pass
+    bad = np.linalg.slogdet(J)[0] == 0  # the same LU (getrf) as solve's
+    dz = np.empty(R.shape)
+    if (~bad).any():
+        dz[~bad] = np.linalg.solve(J[~bad], -R[~bad, :, None])[..., 0]
+    for j in np.flatnonzero(bad):
+        dz[j] = np.linalg.lstsq(J[j], -R[j], rcond=None)[0]
+    return dz
+
+
 def newton_l1(D: Disks, u: np.ndarray, mode: np.ndarray, lam: np.ndarray,
-              beta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
-    """Local minima of ``h(u) = max_i h_i(u)`` on the unit sphere, from q starts at once.
+              beta: np.ndarray, gi: np.ndarray | None = None):
+    """Local minima of ``h(u) = max_i h_i(u)`` on the unit sphere, from q starts at once,
+    start j of grasp ``gi[j]`` of D (default: all of grasp 0).
 
     KKT of min t s.t. h_i(u) <= t, |u| = 1: ``sum_i lam_i s_i = nu u`` with s_i in the
     subdifferential of h_i, ``h_i(u) = t`` where lam_i > 0, ``sum lam_i = 1``, |u| = 1 (then
@@ -231,52 +288,59 @@ def newton_l1(D: Disks, u: np.ndarray, mode: np.ndarray, lam: np.ndarray,
 
     u (q, 6) start directions, mode (q, k), lam (q, k), beta (q, k, 2) start states.
     Returns (eps (q,): h at the converged unit u, +inf where not converged; u (q, 6);
-    mode; lam; the lowest h(u) of a start given up on, +inf if none). A start is given up
-    when its h exceeds WANDER times the best converged value (after 3 steps), or is not
-    below it after NEWTON_ITERS steps, or after MAX_ITERS. Every finite value is an upper
-    bound of eps (h(u) >= eps for every unit u), and eps itself where the start lay in the
-    global minimum's basin.
+    mode; lam; low (G,): per grasp the lowest h(u) of a start given up on, +inf if none).
+    A start is given up when its h exceeds WANDER times its grasp's best converged value
+    (after 3 steps), or is not below it after NEWTON_ITERS steps, or after MAX_ITERS.
+    Every finite value is an upper bound of eps (h(u) >= eps for every unit u), and eps
+    itself where the start lay in the global minimum's basin. All starts step in lock
+    step, every quantity row by row or per grasp, so a grasp's values do not depend on
+    the other grasps in the call.
     """
     q, k = mode.shape
-    mu = D.mu
+    gi = np.zeros(q, int) if gi is None else np.asarray(gi, int)
     n = 8 + 3 * k
     u = u / np.linalg.norm(u, axis=1, keepdims=True)
     mode, lam, beta = mode.copy(), lam.copy(), beta.copy()
-    t = np.where(mode > 0, D.h(u), -np.inf).max(axis=1)
+    t = np.where(mode > 0, D.h(u, gi), -np.inf).max(axis=1)
     nu = t.copy()
     ok = np.zeros(q, bool)
     since = np.zeros(q, int)  # steps since the touching face last changed
     live = np.arange(q)
     i6, r0 = np.arange(6), 8 + 3 * np.arange(k)
-    BT = np.swapaxes(D.B, 1, 2)  # (k, 2, 6)
-    best = low = np.inf  # the lowest converged value; the lowest h where a start was dropped
+    # per grasp: the lowest converged value; the lowest h where a start was dropped
+    best, low = np.full(len(D.C), np.inf), np.full(len(D.C), np.inf)
     for step in range(MAX_ITERS):
         uu, tt, nn = u[live], t[live], nu[live]
         md, la, be = mode[live], lam[live], beta[live]
-        terms = D.terms(uu)
+        gl = gi[live]
+        Cq, Bq, mq = D.C[gl], D.B[gl], D.mu[gl]
+        terms = _terms(uu, Cq, Bq, mq)
         h, _, _, na, al = terms
-        R = _residual(D, uu, tt, nn, md, la, be, terms)
+        R = _residual(Cq, Bq, uu, tt, nn, md, la, be, terms)
         off = md == INACTIVE
         over = np.where(off, h - tt[:, None], -np.inf)
         neg = np.where(off, np.inf, la)
         nb = np.sqrt(np.einsum("qij,qij->qi", be, be))
-        outside = (md == FLAT) & (nb > mu * la * (1 + 1e-9) + KKT_TOL)
+        outside = (md == FLAT) & (nb > mq[:, None] * la * (1 + 1e-9) + KKT_TOL)
         kink = (md == CURVED) & (na <= KINK)
         res = np.abs(R).max(axis=1)
         conv = ((res <= KKT_TOL) & (over.max(axis=1) <= SIGN_TOL)
                 & (neg.min(axis=1) >= -SIGN_TOL) & ~outside.any(axis=1) & ~kink.any(axis=1))
         ok[live[conv]] = True
+        hm = h.max(axis=1)
         if conv.any():
-            best = min(best, float(h[conv].max(axis=1).min()))
-        # a start whose h is far above the best end so far after a few steps is wandering
-        # (a facet far from the touching face): measured, those never converge
-        lost = (step >= 3) & (h.max(axis=1) > WANDER * best) & ~conv
+            np.minimum.at(best, gl[conv], hm[conv])
+        bl = best[gl]
+        # a start whose h is far above its grasp's best end so far after a few steps is
+        # wandering (a facet far from the touching face): measured, those never converge
+        lost = (step >= 3) & (hm > WANDER * bl) & ~conv
         # past NEWTON_ITERS only the starts still below the best end go on (a singular
         # face converges linearly: two mirror contacts, measured ~30 steps)
-        lost |= (step >= NEWTON_ITERS) & (h.max(axis=1) >= best) & ~conv
+        lost |= (step >= NEWTON_ITERS) & (hm >= bl) & ~conv
         if step == MAX_ITERS - 1:
             lost |= ~conv
-        low = min(low, float(h[lost].max(axis=1).min())) if lost.any() else low
+        if lost.any():
+            np.minimum.at(low, gl[lost], hm[lost])
         settle = ((res <= SETTLE_TOL) | (since[live] >= SETTLE_STEPS)) & ~conv
         changed = np.zeros(len(live), bool)
         if settle.any() or kink.any():
@@ -288,12 +352,13 @@ def newton_l1(D: Disks, u: np.ndarray, mode: np.ndarray, lam: np.ndarray,
             swap = outside & (settle & ~drop)[:, None]
             if swap.any():  # beta past the rim: one curved support point in its direction
                 qi, ci = np.nonzero(swap)
-                uu[qi] += 1e-6 * np.einsum("qaj,qj->qa", D.B[ci], be[qi, ci] / nb[qi, ci, None])
+                uu[qi] += 1e-6 * np.einsum("qaj,qj->qa", Bq[qi, ci],
+                                           be[qi, ci] / nb[qi, ci, None])
                 md[qi, ci] = CURVED
                 be[qi, ci] = 0.0
             fold = kink & ~(drop[:, None] | swap)  # at the kink: the whole disk touches
             md[fold] = FLAT
-            be[fold] = mu * la[fold, None] * al[fold] / na[fold, None]
+            be[fold] = (mq[:, None] * la)[fold, None] * al[fold] / na[fold, None]
             add = (over.max(axis=1) > KKT_TOL) & settle & ~drop & ~swap.any(axis=1)
             j = np.argmax(over, axis=1)
             md[add, j[add]] = np.where(na[add, j[add]] <= KINK, FLAT, CURVED)
@@ -305,25 +370,29 @@ def newton_l1(D: Disks, u: np.ndarray, mode: np.ndarray, lam: np.ndarray,
         if not len(live):
             break
         uu, tt, nn, md, la, be = uu[keep], tt[keep], nn[keep], md[keep], la[keep], be[keep]
-        if changed[keep].any():  # the state moved: terms and residual there
-            uu /= np.linalg.norm(uu, axis=1, keepdims=True)
-            terms = D.terms(uu)
-            R = _residual(D, uu, tt, nn, md, la, be, terms)
-        else:
-            terms = tuple(x[keep] for x in terms)
-            R = R[keep]
+        Cq, Bq, mq = Cq[keep], Bq[keep], mq[keep]
+        terms = tuple(x[keep] for x in terms)
+        R = R[keep]
+        ch = changed[keep]
+        if ch.any():  # the state moved there: its terms and residual again
+            uu[ch] /= np.linalg.norm(uu[ch], axis=1, keepdims=True)
+            sub = _terms(uu[ch], Cq[ch], Bq[ch], mq[ch])
+            for x, y in zip(terms, sub, strict=True):
+                x[ch] = y
+            R[ch] = _residual(Cq[ch], Bq[ch], uu[ch], tt[ch], nn[ch], md[ch], la[ch], be[ch],
+                              sub)
         _, p, g, na, _ = terms
         cur, flat, off = md == CURVED, md == FLAT, md == INACTIVE
         lc = np.where(off, 0.0, la)
         m = len(live)
         J = np.zeros((m, n, n))
-        J[:, :6, :6] = np.einsum("qia,qib->qab", np.where(cur, mu * lc / na, 0.0)[..., None]
-                                 * g, g)
+        J[:, :6, :6] = np.einsum("qia,qib->qab", np.where(cur, mq[:, None] * lc / na, 0.0)
+                                 [..., None] * g, g)
         J[:, i6, i6] -= nn[:, None]
         J[:, :6, 7] = -uu
-        grad = np.where(cur[..., None], p, 0.0) + np.where(flat[..., None], D.C, 0.0)
+        grad = np.where(cur[..., None], p, 0.0) + np.where(flat[..., None], Cq, 0.0)
         J[:, :6, r0] = np.swapaxes(grad, 1, 2)  # column lam_i: p_i (curved), C_i (flat)
-        fb = np.where(flat[..., None, None], BT, 0.0)  # (m, k, 2, 6)
+        fb = np.where(flat[..., None, None], np.swapaxes(Bq, 2, 3), 0.0)  # (m, k, 2, 6)
         J[:, :6, r0 + 1] = np.swapaxes(fb[:, :, 0], 1, 2)  # columns beta_i: B_i (flat)
         J[:, :6, r0 + 2] = np.swapaxes(fb[:, :, 1], 1, 2)
         J[:, 6, r0] = ~off
@@ -335,11 +404,7 @@ def newton_l1(D: Disks, u: np.ndarray, mode: np.ndarray, lam: np.ndarray,
         J[:, r0 + 2, :6] = fb[:, :, 1]
         J[:, r0 + 1, r0 + 1] = ~flat
         J[:, r0 + 2, r0 + 2] = ~flat
-        try:
-            dz = np.linalg.solve(J, -R[..., None])[..., 0]
-        except np.linalg.LinAlgError:  # a singular face: least squares, start by start
-            dz = np.stack([np.linalg.lstsq(Jq, -Rq, rcond=None)[0]
-                           for Jq, Rq in zip(J, R, strict=True)])
+        dz = _solve(J, R)
         du = np.linalg.norm(dz[:, :6], axis=1)
         dz *= np.minimum(1.0, MAX_STEP / np.maximum(du, 1e-300))[:, None]
         un = uu + dz[:, :6]
@@ -350,29 +415,31 @@ def newton_l1(D: Disks, u: np.ndarray, mode: np.ndarray, lam: np.ndarray,
         beta[live] = np.where(flat[..., None], be + dz[:, r0[:, None] + [1, 2]], 0.0)
     eps = np.full(q, np.inf)
     if ok.any():
-        eps[ok] = D.h(u[ok]).max(axis=1)
+        eps[ok] = D.h(u[ok], gi[ok]).max(axis=1)
     return eps, u, mode, lam, low
 
 
-def is_saddle(D: Disks, u: np.ndarray, mode: np.ndarray, lam: np.ndarray, t: float) -> bool:
-    """Whether the KKT point (u, mode, lam, value t) of :func:`newton_l1` is a saddle: on
-    the directions d that keep every touching part touching to first order (p_i . d = 0
-    for curved contacts with lam_i > 0, C_i . d = 0 and B_i^T d = 0 for flat ones, u . d =
-    0), h changes by ``d^T (sum lam_i H_i - t I) d / 2``; a negative value there, along a
-    direction (either sign) that raises no other contact at t to first order, is a saddle
-    of the max (Newton on the KKT system converges to those as readily as to minima). A
-    contact at t with lam_i ~ 0 (mirror-symmetric grasps) only blocks the directions that
-    raise it."""
-    h, p, g, na, _ = D.terms(u[None])
-    h, p, g, na = h[0], p[0], g[0], na[0]
+def is_saddle(D: Disks, u: np.ndarray, mode: np.ndarray, lam: np.ndarray, t: float,
+              g: int = 0) -> bool:
+    """Whether the KKT point (u, mode, lam, value t) of :func:`newton_l1` for grasp g of D
+    is a saddle: on the directions d that keep every touching part touching to first order
+    (p_i . d = 0 for curved contacts with lam_i > 0, C_i . d = 0 and B_i^T d = 0 for flat
+    ones, u . d = 0), h changes by ``d^T (sum lam_i H_i - t I) d / 2``; a negative value
+    there, along a direction (either sign) that raises no other contact at t to first
+    order, is a saddle of the max (Newton on the KKT system converges to those as readily
+    as to minima). A contact at t with lam_i ~ 0 (mirror-symmetric grasps) only blocks the
+    directions that raise it."""
+    h, p, gd, na, _ = D.terms(u[None], np.array([g]))
+    h, p, gd, na = h[0], p[0], gd[0], na[0]
+    C, B, mu = D.C[g], D.B[g], D.mu[g]
     cur, flat = mode == CURVED, mode == FLAT
     strong = cur & (lam > SIGN_TOL)
-    A = np.vstack([u[None], p[strong], D.C[flat]] + [D.B[i].T for i in np.flatnonzero(flat)])
+    A = np.vstack([u[None], p[strong], C[flat]] + [B[i].T for i in np.flatnonzero(flat)])
     _, sv, vt = np.linalg.svd(A)
     N = vt[int((sv > 1e-9 * sv[0]).sum()):].T  # (6, free) directions along the face
     if N.shape[1] == 0:
         return False
-    H = np.einsum("i,ia,ib->ab", np.where(cur, D.mu * lam / na, 0.0), g, g) - t * np.eye(6)
+    H = np.einsum("i,ia,ib->ab", np.where(cur, mu * lam / na, 0.0), gd, gd) - t * np.eye(6)
     ev, vec = np.linalg.eigh(N.T @ H @ N)
     weak = ~strong & ~flat & (h >= t - SIGN_TOL * max(1.0, abs(t)))
     for j in np.flatnonzero(ev < -1e-9 * max(1.0, abs(t))):
@@ -383,59 +450,59 @@ def is_saddle(D: Disks, u: np.ndarray, mode: np.ndarray, lam: np.ndarray, t: flo
     return False
 
 
-def start_contacts(start: np.ndarray, D: Disks) -> np.ndarray:
-    """(n,) the contact whose disk plane each start point lies on (to 1e-9 of the scale),
-    -1 for none (then it seeds no active set). The polygons' layout (contact-major, equal
-    counts: harness.analytic.wrench) is tried first, every contact where it does not fit."""
-    Q = np.linalg.qr(D.B)[0]  # (k, 6, 2) orthonormal basis of each disk's plane
-    n, k = len(start), len(D.C)
+def start_contacts(start: np.ndarray, C: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """(n,) the contact whose disk plane (centre C (k, 6), directions B (k, 6, 2): one
+    grasp's) each start point lies on (to 1e-9 of the scale), -1 for none (then it seeds
+    no active set). The polygons' layout (contact-major, equal counts:
+    harness.analytic.wrench) is tried first, every contact where it does not fit."""
+    Q = np.linalg.qr(B)[0]  # (k, 6, 2) orthonormal basis of each disk's plane
+    n, k = len(start), len(C)
     tol = 1e-9 * max(1.0, float(np.abs(start).max()))
     if n % k == 0:
         i = np.repeat(np.arange(k), n // k)
-        d = start - D.C[i]
+        d = start - C[i]
         res = d - np.einsum("naj,nj->na", Q[i], np.einsum("naj,na->nj", Q[i], d))
         if (np.einsum("na,na->n", res, res) <= tol * tol).all():
             return i
-    d = start[:, None, :] - D.C[None]  # (n, k, 6)
+    d = start[:, None, :] - C[None]  # (n, k, 6)
     off = d - np.einsum("kaj,nkj->nka", Q, np.einsum("kaj,nka->nkj", Q, d))
     res = np.linalg.norm(off, axis=-1)
     i = np.argmin(res, axis=1)
     return np.where(res[np.arange(n), i] <= tol, i, -1)
 
 
-def eps_l1_newton(r: np.ndarray, n_in: np.ndarray, mu: float, rho: float, start: np.ndarray,
-                  hull=None) -> float | None:
-    """eps of the circular-cone L1 GWS by :func:`newton_l1`, or None where this path does
-    not answer (the caller then runs the certified cutting planes).
+def _one_per_hyperplane(eq, cand, simp, v, bary, cid, k):
+    """The candidate facets ``cand`` (hull.equations rows ``eq``; their simplices, vertex
+    wrenches, barycentric weights of the nearest point and vertex contacts) one per
+    distinct hyperplane (to 1e-9) and number of vertices per contact: its first simplex
+    that holds the nearest point, else its first."""
+    cnt = (cid[:, :, None] == np.arange(k)).sum(axis=1)
+    key = np.concatenate([np.round(eq[cand] * 1e9).astype(np.int64), cnt], axis=1)
+    _, first, inv = np.unique(key, axis=0, return_index=True, return_inverse=True)
+    held = np.full(len(first), len(cand))
+    np.minimum.at(held, inv.reshape(-1), np.where((bary >= -1e-12).all(axis=1),
+                                                  np.arange(len(cand)), len(cand)))
+    pick = np.sort(np.where(held < len(cand), held, first))
+    return cand[pick], simp[pick], v[pick], bary[pick], cid[pick]
 
-    r: (k, 3) contact points minus the reference point (m); n_in: (k, 3) inward unit
-    normals; ``start`` (n, 6) points of the body (the inscribed polygons' wrenches) and
-    ``hull`` their ready hull. Starts: every facet of conv(start) with offset <= the
-    smallest support value over all facet normals (the ray from the origin to the
-    nearest boundary point x* = eps u* leaves conv(start), which lies inside the body,
-    through a facet of offset <= eps), each with the face its vertices give (a contact
-    with three vertices on the facet FLAT, with one or two CURVED) and multipliers from
-    the facet point nearest the origin. The answer: the lowest converged non-saddle
-    value. None when the origin is not inside conv(start) (a grasp FC at most with
-    circular cones), when no start converged, or when the answer exceeds a facet normal's
-    support value (the minimum was missed). Agreement with the certified value: tests and
-    docs/metrics.md.
-    """
-    start = np.asarray(start, float)
+
+def _newton_starts(D: Disks, g: int, start: np.ndarray, hull, dedupe: bool = True):
+    """Grasp g's starts for :func:`newton_l1`: (u, mode, lam, beta, upper), or a float
+    (the answer without Newton: 0.0), "outside" (the origin is not inside conv(start)) or
+    None (no hull). See :func:`eps_l1_newton_batch`."""
     if hull is None:
         hull = qhull(start)
     if hull is None:
         return None
     eq = hull.equations
     off, nrm = -eq[:, -1], eq[:, :6]
-    D = Disks.of(np.asarray(r, float), np.asarray(n_in, float), mu, rho)
-    k = len(D.C)
-    upper = float(D.h(nrm).max(axis=1).min())
-    inside = off.min() > FC_TOL
+    C, B = D.C[g], D.B[g]
+    k = len(C)
+    upper = float(D.h_of(g, nrm).max(axis=1).min())
     if upper <= FC_TOL:
         return 0.0  # a direction in which the body does not reach past the origin
-    if not inside:  # FC at most with circular cones: the ray argument needs the origin
-        return None  # inside (Newton from the separating facets: measured up to 6x slower)
+    if not off.min() > FC_TOL:
+        return "outside"  # the origin is not inside conv(start): the ray argument fails
     cand = np.flatnonzero(off <= upper * (1 + 1e-9))
     simp = hull.simplices[cand]
     v = start[simp]  # (q, 6, 6)
@@ -444,7 +511,12 @@ def eps_l1_newton(r: np.ndarray, n_in: np.ndarray, mu: float, rho: float, start:
         bary = bary[..., 0]
     except np.linalg.LinAlgError:
         bary = np.full(simp.shape, 1.0 / simp.shape[1])
-    cid = start_contacts(start, D)[simp]
+    # qhull splits a face holding more than six points (a whole polygon and more) into
+    # simplices of one hyperplane: with ``dedupe``, one start per hyperplane (3,207 ->
+    # 1,205 starts on 120 benchmark FC grasps, docs/metrics.md)
+    cid = start_contacts(start, C, B)[simp]
+    if dedupe:
+        cand, simp, v, bary, cid = _one_per_hyperplane(eq, cand, simp, v, bary, cid, len(C))
     q = len(cand)
     lam = np.zeros((q, k))
     cnt = np.zeros((q, k), int)
@@ -454,20 +526,104 @@ def eps_l1_newton(r: np.ndarray, n_in: np.ndarray, mu: float, rho: float, start:
         c = cid[ok, j]
         lam[ok, c] += bary[ok, j]
         cnt[ok, c] += 1
-        dsum[ok, c] += bary[ok, j, None] * (v[ok, j] - D.C[c])
+        dsum[ok, c] += bary[ok, j, None] * (v[ok, j] - C[c])
     # three vertices of one polygon span its plane: the facet holds that whole disk's plane
     mode = np.where(cnt >= 3, FLAT, np.where(cnt > 0, CURVED, INACTIVE))
-    beta = np.einsum("kja,qka->qkj", np.linalg.pinv(D.B), dsum) * (mode == FLAT)[..., None]
-    eps, u, md, la, low = newton_l1(D, nrm[cand], mode, lam, beta)
-    fin = np.flatnonzero(np.isfinite(eps))
-    best, last = np.inf, np.nan
-    for j in fin[np.argsort(eps[fin])]:  # lowest first; one saddle check per distinct value
-        if abs(eps[j] - last) <= 1e-12 * last:
-            continue
-        last = eps[j]
-        if not is_saddle(D, u[j], md[j], la[j], eps[j]):
-            best = float(eps[j])
+    beta = np.einsum("kja,qka->qkj", np.linalg.pinv(B), dsum) * (mode == FLAT)[..., None]
+    return nrm[cand], mode, lam, beta, upper
+
+
+def eps_l1_newton_batch(r: np.ndarray, n_in: np.ndarray, mu, rho, starts, hulls=None
+                        ) -> list[float | None]:
+    """eps of the circular-cone L1 GWS of G grasps by :func:`newton_l1`, all their starts
+    in lock step; per grasp a float, or None where this path does not answer (the caller
+    then runs the certified cutting planes).
+
+    r: (G, k, 3) contact points minus the reference point (m); n_in: (G, k, 3) inward unit
+    normals; mu, rho: numbers or (G,); ``starts``: per grasp (n, 6) points of the body (the
+    inscribed polygons' wrenches) and ``hulls`` their ready hulls (None: built here).
+
+    With the origin inside conv(start): starts from every facet of conv(start) with offset
+    <= the smallest support value over all facet normals (the ray from the origin to the
+    nearest boundary point x* = eps u* leaves conv(start), which lies inside the body,
+    through a facet of offset <= eps), one per hyperplane and face (qhull splits a face of
+    more than six points into simplices of one hyperplane), each with the face its
+    vertices give (a contact with three vertices on the facet FLAT, with one or two CURVED)
+    and multipliers from the facet point nearest the origin. The answer: the lowest
+    converged non-saddle value; refused when no start converged, when it exceeds a facet
+    normal's support value (the minimum was missed) or a start given up on was lower. A
+    refused grasp runs again from every candidate facet.
+
+    With the origin outside conv(start) (a grasp FC at most with circular cones), the
+    cutting planes' first phase (:func:`harness.analytic.hull.push_out`) pushes the
+    facets that separate it out by support points until either a direction with h <=
+    FC_TOL proves "not FC" (0.0) or the grown hull holds the origin (the grasp is FC) and
+    goes on from there as above; None if neither within its rounds.
+
+    A grasp's answer does not depend on the others in the call (test). Agreement with the
+    certified value: tests and docs/metrics.md.
+    """
+    r, n_in = np.asarray(r, float), np.asarray(n_in, float)
+    D = Disks.of(r, n_in, mu, rho)
+    g = len(D.C)
+    rho = np.broadcast_to(np.asarray(rho, float), (g,))
+    hulls = [None] * g if hulls is None else list(hulls)
+    starts = [np.asarray(s, float) for s in starts]
+    out: list[float | None] = [None] * g
+    # rounds: (grasp, dedupe) for each grasp still open; a refused grasp goes once more
+    # from every candidate facet (1 of 300 benchmark FC grasps)
+    todo = [(j, True) for j in range(g)]
+    for _ in range(2):
+        parts, gis, meta = [], [], {}
+        for j, dedupe in todo:
+            s = _newton_starts(D, j, starts[j], hulls[j], dedupe)
+            if isinstance(s, str):  # grown until it holds the origin, then from there
+                state, grown = push_out(starts[j], l1_support(r[j], n_in[j], D.mu[j],
+                                                              rho[j]), hull=hulls[j])
+                s = 0.0 if state == "outside" else None
+                if state == "inside":
+                    starts[j], hulls[j] = grown, qhull(grown)
+                    s = _newton_starts(D, j, starts[j], hulls[j], dedupe)
+                    s = None if isinstance(s, str) else s
+            if s is None or isinstance(s, float):
+                out[j] = s
+                continue
+            parts.append(s[:4])
+            gis.append(np.full(len(s[0]), j))
+            meta[j] = (s[4], dedupe)
+        if not parts:
             break
-    if not np.isfinite(best) or best > upper * (1 + 1e-12) or low < best * (1 - 1e-9):
-        return None  # no end, or a start given up on was lower than the answer
-    return best
+        u0, mode, lam, beta = (np.concatenate(x) for x in zip(*parts, strict=True))
+        gi = np.concatenate(gis)
+        eps, u, md, la, low = newton_l1(D, u0, mode, lam, beta, gi)
+        todo = []
+        for j, (up, dedupe) in meta.items():
+            rows = np.flatnonzero(gi == j)
+            best = _lowest_minimum(D, j, rows[np.isfinite(eps[rows])], eps, u, md, la)
+            if np.isfinite(best) and best <= up * (1 + 1e-12) and low[j] >= best * (1 - 1e-9):
+                out[j] = best
+            elif dedupe:
+                todo.append((j, False))
+        if not todo:
+            break
+    return out
+
+
+def _lowest_minimum(D: Disks, g: int, rows, eps, u, md, la) -> float:
+    """The lowest converged value among ``rows`` (grasp g's) that is not a saddle, +inf
+    if none: one saddle check per distinct value, lowest first."""
+    last = np.nan
+    for i in rows[np.argsort(eps[rows], kind="stable")]:
+        if abs(eps[i] - last) <= 1e-12 * last:
+            continue
+        last = eps[i]
+        if not is_saddle(D, u[i], md[i], la[i], eps[i], g):
+            return float(eps[i])
+    return np.inf
+
+
+def eps_l1_newton(r: np.ndarray, n_in: np.ndarray, mu: float, rho: float, start: np.ndarray,
+                  hull=None) -> float | None:
+    """:func:`eps_l1_newton_batch` for one grasp: r, n_in (k, 3), start (n, 6)."""
+    return eps_l1_newton_batch(np.asarray(r, float)[None], np.asarray(n_in, float)[None],
+                               mu, rho, [start], [hull])[0]

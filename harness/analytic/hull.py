@@ -84,8 +84,29 @@ def inradius(points: np.ndarray, support: Support, tol: float, max_rounds: int =
         return inradius_rebuild(pts, support, tol, max_rounds, max(batch, 4), hull)
 
 
+def push_out(points: np.ndarray, support: Support, max_rounds: int = 300, hull=None
+             ) -> tuple[str, np.ndarray | None]:
+    """Grow P = conv(points) (points of K) by K's support points in the normals of the
+    facets of P that separate the origin, as :func:`inradius` does, until P holds the
+    origin: ("inside", P's vertices; a certificate that K holds it), or a normal u with
+    ``h_K(u) <= FC_TOL`` proves that K does not: ("outside", None). ("undecided", None)
+    after ``max_rounds`` or a broken hull."""
+    pts = np.asarray(points, float)
+    if hull is None:
+        hull = qhull(pts)
+    if hull is None:
+        return "undecided", None
+    try:
+        got = _inradius_incremental(hull, support, 0.0, max_rounds, 1, inside_only=True)
+    except _HullBroken:
+        return "undecided", None
+    if isinstance(got, np.ndarray):
+        return "inside", got
+    return ("outside", None) if got == 0.0 else ("undecided", None)
+
+
 def _inradius_incremental(hull, support: Support, tol: float, max_rounds: int,
-                          batch: int) -> float:
+                          batch: int, inside_only: bool = False):
     P = IncrementalHull(hull)
     upper = np.inf
     b = 0.0
@@ -121,6 +142,8 @@ def _inradius_incremental(hull, support: Support, tol: float, max_rounds: int,
         if not o[0] > 0:
             if (h[o <= 0] <= FC_TOL).any():
                 return 0.0  # a direction in which K does not reach past the origin
+        elif inside_only:
+            return P.vertices()
         else:
             b = float(o[0])
             upper = min(upper, float(h.min()))
@@ -137,8 +160,8 @@ def _inradius_incremental(hull, support: Support, tol: float, max_rounds: int,
                 P = rebuild(q)
                 added = True
         if not added and (e := certified()) is not None:
-            return e
-    return (certified() or 0.0) if b > 0 else 0.0
+            return None if inside_only else e
+    return None if inside_only else ((certified() or 0.0) if b > 0 else 0.0)
 
 
 def ridge_normals(nf: np.ndarray, ng: np.ndarray, dp: np.ndarray, dist_f: np.ndarray):

@@ -267,6 +267,22 @@ def _score(points, normals, com, rho, cfg: ScoreConfig, keys, progress) -> Grasp
             linf_k.clear()
             linf_start.clear()
 
+    # the exact metric: each block's FC grasps in one lock-step Newton call
+    exact_k: list[int] = []
+    exact_hulls: list = []
+
+    def flush_exact():
+        if exact_k:
+            e_ex[exact_k] = exact.eps_l1_exact_batch(pts[exact_k], nrm[exact_k], com, rho,
+                                                     cfg.mu, w[exact_k], exact_hulls)
+            if e_ex_inf is not None:
+                for k, hull in zip(exact_k, exact_hulls, strict=True):
+                    if e_ex[k] > FC_TOL:
+                        e_ex_inf[k] = exact.eps_exact_one(pts[k], nrm[k], com, rho, cfg.mu,
+                                                          w[k], "linf", hull)
+            exact_k.clear()
+            exact_hulls.clear()
+
     for k in todo:
         e, v, hull, why = _hull_epsilon(w[k], cfg.wants("volume"))
         reason[k] = why
@@ -281,14 +297,12 @@ def _score(points, normals, com, rho, cfg: ScoreConfig, keys, progress) -> Grasp
                 linf_k.append(int(k))
                 linf_start.append(simplex_start(w[k], hull))
             if want_exact:
-                e_ex[k] = exact.eps_exact_one(pts[k], nrm[k], com, rho, cfg.mu, w[k],
-                                              "l1", hull)
-                if e_ex_inf is not None and e_ex[k] > FC_TOL:
-                    e_ex_inf[k] = exact.eps_exact_one(pts[k], nrm[k], com, rho, cfg.mu, w[k],
-                                                      "linf", hull)
+                exact_k.append(int(k))
+                exact_hulls.append(hull)
         done += 1
         if done % SCORE_BLOCK == 0 or done == total:
             feed_linf()
+            flush_exact()
             if done == total and linf is not None:
                 for key, value in linf.finish().items():
                     e_inf[key] = value
@@ -299,15 +313,17 @@ def _score(points, normals, com, rho, cfg: ScoreConfig, keys, progress) -> Grasp
         # in the normal of an inscribed-hull facet that has the origin outside is negative,
         # the origin is outside the circular GWS too (216 of 300 candidates of a benchmark
         # batch, certain, ~0.1 ms each), so only the rest go to the cutting planes
-        for k in np.flatnonzero(circ_only):
-            hull = not_fc_hulls.get(int(k))
-            if hull is not None and exact.separated_by_facets(pts[k], nrm[k], com, rho,
-                                                              cfg.mu, hull):
-                continue  # eps_l1_exact stays 0
-            e_ex[k] = exact.eps_exact_one(pts[k], nrm[k], com, rho, cfg.mu, w[k], "l1", hull)
-            if e_ex_inf is not None and e_ex[k] > FC_TOL:
-                e_ex_inf[k] = exact.eps_exact_one(pts[k], nrm[k], com, rho, cfg.mu, w[k],
-                                                  "linf", hull)
+        left = [int(k) for k in np.flatnonzero(circ_only)
+                if (hull := not_fc_hulls.get(int(k))) is None
+                or not exact.separated_by_facets(pts[k], nrm[k], com, rho, cfg.mu, hull)]
+        if left:  # the rest (eps_l1_exact stays 0 for the separated): all in one call
+            e_ex[left] = exact.eps_l1_exact_batch(pts[left], nrm[left], com, rho, cfg.mu,
+                                                  w[left], [not_fc_hulls.get(k) for k in left])
+            if e_ex_inf is not None:
+                for k in left:
+                    if e_ex[k] > FC_TOL:
+                        e_ex_inf[k] = exact.eps_exact_one(pts[k], nrm[k], com, rho, cfg.mu,
+                                                          w[k], "linf", not_fc_hulls.get(k))
         not_fc_hulls.clear()
         e_ex[e_ex <= FC_TOL] = 0.0
         if e_ex_inf is not None:
