@@ -11,6 +11,8 @@ from scipy.spatial.transform import Rotation
 
 from harness.analytic.friction import cone_edges, tangent_frames
 from harness.analytic.metrics import (
+    _separated,
+    _separated_exactly,
     epsilon_l1_exact,
     epsilon_l1_qhull_loop,
     force_closure,
@@ -128,6 +130,40 @@ def test_batched_scoring_equals_plain_qhull_loop(name, rng):
     assert_arrays_close(s.eps_l1, ref, atol=1e-9)
     assert (s.force_closure == (ref > 0)).all()
     assert 0 < s.force_closure.sum() < len(p)  # both classes present: the test can fail
+
+
+@pytest.mark.parametrize("name", ["box", "torus", "cup"])
+def test_screens_never_reject_a_force_closure_grasp(name, rng):
+    """Gilbert's screen and the exact min-norm (NNLS) screen that takes the grasps it
+    leaves, against the plain qhull loop: neither certifies an FC grasp, every certificate
+    x has all wrenches w . x > 0, and NNLS certifies most non-FC grasps Gilbert leaves
+    (407 of 455 in the benchmark's 3,000), each a qhull call saved."""
+    obj = load_object(name)
+    p, n = random_grasps(obj, 400, rng)
+    w = primitive_wrenches(p, n, obj.center_mass, obj.rho, 0.5, 8)
+    fc = epsilon_l1_qhull_loop(p, n, obj.center_mass, obj.rho, 0.5) > 1e-9
+    gil, x_gil = _separated(w, certificate=True)
+    nn, x_nn = _separated_exactly(w[~gil])
+    assert fc.sum() >= 20 and (~fc & ~gil).sum() >= 10  # every kind present: can fail
+    assert not (gil & fc).any() and not (nn & fc[~gil]).any()
+    assert (np.einsum("gqj,gj->gq", w[gil], x_gil[gil]).min(axis=1) > 0).all()
+    assert (np.einsum("gqj,gj->gq", w[~gil][nn], x_nn[nn]).min(axis=1) > 0).all()
+    assert nn[~fc[~gil]].mean() >= 0.6  # box 0.69, torus 0.89, cup 0.90 at this seed
+    # on an FC grasp the min-norm point is the origin: no direction separates it
+    assert_finite(x_nn)
+
+
+def test_nnls_screen_rejects_four_contacts_on_one_face(box, rng):
+    hx = BOX[0] / 2
+    yz = rng.uniform(-0.015, 0.015, size=(30, 4, 2))
+    p = np.concatenate([np.full((30, 4, 1), hx), yz], axis=2)
+    n = np.broadcast_to([1.0, 0, 0], p.shape)
+    w = primitive_wrenches(p, n, box.center_mass, box.rho, 1.0, 8)
+    done, x = _separated_exactly(w)
+    assert done.all()
+    p2, n2 = box_two_pairs()
+    done, _ = _separated_exactly(primitive_wrenches(p2, n2, box.center_mass, box.rho, 0.5, 8))
+    assert not done.any()
 
 
 # ---- invariances --------------------------------------------------------------------------

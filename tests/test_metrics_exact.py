@@ -187,6 +187,37 @@ def test_facet_screen_rejects_only_grasps_not_fc_with_circular_cones(box):
     assert not (rejected & fc_circ).any()
 
 
+def test_screen_rejected_grasp_fc_with_circular_cones_gets_its_exact_eps(box):
+    """Grasps just above their circular-cone FC threshold mu* (found by bisection), where
+    the inscribed 8-gon is not FC and the screen before qhull (Gilbert, then NNLS) already
+    rejects them: eps_l1_exact must still be decided on the circular cones, equal to the
+    certified cutting planes, not left at 0 because the grasp never reached qhull."""
+    rng = np.random.default_rng(7)
+    p, n = random_grasps(box, 1500, rng)
+    com, rho = box.center_mass, box.rho
+
+    def eps(k, mu):
+        w = primitive_wrenches(p[k][None], n[k][None], com, rho, mu, 8)[0]
+        return exact.eps_l1_exact_batch(p[k][None], n[k][None], com, rho, mu, [w],
+                                        [qhull(w)])[0], w
+
+    checked = 0
+    for k in (173, 398, 527):  # circular-only candidates of this pool at mu = 0.5
+        lo, hi = 0.3, 0.6
+        assert eps(k, hi)[0] > 1e-9 and eps(k, lo)[0] <= 1e-9
+        for _ in range(12):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (lo, mid) if eps(k, mid)[0] > 1e-9 else (mid, hi)
+        mu = 1.02 * hi
+        s = score_grasps(p[k][None], n[k][None], com, rho, ScoreConfig(metrics=("exact",), mu=mu))
+        w = eps(k, mu)[1]
+        cert = exact.eps_exact_certified(p[k], n[k], com, rho, mu, w, "l1", qhull(w))
+        assert cert > 1e-9 and not s.force_closure[0]
+        assert s.fc_exact[0] and s.eps_l1_exact[0] == pytest.approx(cert, rel=1e-6)
+        checked += s.reason[0] == "not_force_closure"
+    assert checked >= 2, "no screen-rejected grasp among them: the test cannot fail"
+
+
 @pytest.fixture(scope="module")
 def circular_candidates():
     """Grasps not FC with the inscribed 8-gon, not separated from the origin by the

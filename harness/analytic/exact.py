@@ -74,12 +74,19 @@ def linf_support(r, n_in, mu, rho):
 
 
 def separated_by_facets(points: np.ndarray, normals: np.ndarray, com: np.ndarray,
-                        rho: float, mu: float, hull) -> bool:
-    """True when a facet of ``hull`` (an inscribed polygon's L1 hull that does not hold
-    the origin) has a normal u in which the circular-cone GWS's support h(u) < 0: the
+                        rho: float, mu: float, hull, away: np.ndarray | None = None) -> bool:
+    """True when a normal u of a facet of ``hull`` (an inscribed polygon's L1 hull that
+    does not hold the origin; or None) with the origin on its outer side, or u = -away /
+    |away| (``away``: a point with every inscribed wrench w . away > 0, the force-closure
+    screen's certificate; zeros: none), has the circular-cone GWS's support h(u) < 0: the
     origin is then outside it too (eps = 0). points, normals (4, 3), outward normals."""
-    eq = hull.equations
-    u = eq[eq[:, -1] >= 0, :-1]  # facets with the origin on or beyond their outer side
+    u = []
+    if hull is not None:
+        eq = hull.equations
+        u.append(eq[eq[:, -1] >= 0, :-1])  # facets with the origin on or beyond their outer side
+    if away is not None and np.any(away):
+        u.append(-np.asarray(away, float)[None] / np.linalg.norm(away))
+    u = np.vstack(u) if u else np.zeros((0, 6))
     if not len(u):
         return False
     h, _ = disk_support(u, np.asarray(points, float) - np.asarray(com, float),

@@ -39,6 +39,7 @@ from harness.core.errors import ConfigError
 
 DUPLICATE_TOL = 1e-9  # contacts closer than this * rho are the same contact
 RANK_TOL = 1e-9  # singular values below this * the largest one count as zero
+NNLS_SUM_WEIGHT = 100.0  # _separated_exactly: weight of sum(l) = 1 against |W^T l| (wrenches ~1)
 SCREEN_ITERS = 24  # Gilbert iterations for the cheap rejection (tuned in benchmarks/metrics.py)
 # grasps per block of the scoring loop: progress is reported per block, and each block's
 # FC grasps join the eps_linf refinement (LinfRefiner: 64 hulls in lock step, kept full
@@ -231,7 +232,7 @@ def _score(points, normals, com, rho, cfg: ScoreConfig, keys, progress) -> Grasp
     m = int(cfg.cone_edges)
     pts = np.asarray(points, float).reshape(-1, 4, 3)
     nrm = np.asarray(normals, float).reshape(-1, 4, 3)
-    w, reason, pts, nrm = _wrenches_and_reasons(pts, nrm, com, rho, cfg.mu, m)
+    w, reason, pts, nrm, away = _wrenches_and_reasons(pts, nrm, com, rho, cfg.mu, m)
     g = len(w)
     fc = np.zeros(g, bool)
     eps = np.zeros(g)
@@ -249,11 +250,15 @@ def _score(points, normals, com, rho, cfg: ScoreConfig, keys, progress) -> Grasp
     # (kept only for the grasps the circumscribed polygon does not separate from the origin,
     # so memory stays bounded by the candidates, not the batch)
     not_fc_hulls: dict[int, object] = {}
-    if want_exact and len(todo):
-        w_out = primitive_wrenches(pts[todo], nrm[todo], com, rho, cfg.mu, m,
+    if want_exact:
+        # the grasps the screen rejected too: their inscribed polygon is separated from
+        # the origin, the circular cones' GWS may still hold it
+        look = np.flatnonzero((reason == "") | (reason == "not_force_closure"))
+        w_out = primitive_wrenches(pts[look], nrm[look], com, rho, cfg.mu, m,
                                    circumscribed=True)
         circ_cand = np.zeros(g, bool)
-        circ_cand[todo[~_separated(w_out)]] = True
+        circ_cand[look[~_separated(w_out)]] = True
+        circ_only[circ_cand & (reason == "not_force_closure")] = True
     total, done = len(todo), 0
     # eps_linf: each block's FC grasps join one refinement (see SCORE_BLOCK), from a start
     # simplex taken from the grasp's L1 hull here
@@ -271,15 +276,18 @@ def _score(points, normals, com, rho, cfg: ScoreConfig, keys, progress) -> Grasp
     exact_k: list[int] = []
     exact_hulls: list = []
 
+    def exact_of(ks: list[int], hulls: list) -> None:
+        """eps_l1_exact of grasps ks in one lock-step call; eps_linf_exact where FC."""
+        e_ex[ks] = exact.eps_l1_exact_batch(pts[ks], nrm[ks], com, rho, cfg.mu, w[ks], hulls)
+        if e_ex_inf is not None:
+            for k, hull in zip(ks, hulls, strict=True):
+                if e_ex[k] > FC_TOL:
+                    e_ex_inf[k] = exact.eps_exact_one(pts[k], nrm[k], com, rho, cfg.mu, w[k],
+                                                      "linf", hull)
+
     def flush_exact():
         if exact_k:
-            e_ex[exact_k] = exact.eps_l1_exact_batch(pts[exact_k], nrm[exact_k], com, rho,
-                                                     cfg.mu, w[exact_k], exact_hulls)
-            if e_ex_inf is not None:
-                for k, hull in zip(exact_k, exact_hulls, strict=True):
-                    if e_ex[k] > FC_TOL:
-                        e_ex_inf[k] = exact.eps_exact_one(pts[k], nrm[k], com, rho, cfg.mu,
-                                                          w[k], "linf", hull)
+            exact_of(exact_k, exact_hulls)
             exact_k.clear()
             exact_hulls.clear()
 
@@ -312,18 +320,14 @@ def _score(points, normals, com, rho, cfg: ScoreConfig, keys, progress) -> Grasp
         # most candidates are not FC with circular cones either: where the disks' support
         # in the normal of an inscribed-hull facet that has the origin outside is negative,
         # the origin is outside the circular GWS too (216 of 300 candidates of a benchmark
-        # batch, certain, ~0.1 ms each), so only the rest go to the cutting planes
+        # batch, certain, ~0.1 ms each), so only the rest go on (exact.eps_l1_exact_batch:
+        # pushed out until the inner hull holds the origin or a direction proves "not FC",
+        # then Newton as for the FC grasps)
         left = [int(k) for k in np.flatnonzero(circ_only)
-                if (hull := not_fc_hulls.get(int(k))) is None
-                or not exact.separated_by_facets(pts[k], nrm[k], com, rho, cfg.mu, hull)]
+                if not exact.separated_by_facets(pts[k], nrm[k], com, rho, cfg.mu,
+                                                 not_fc_hulls.get(int(k)), away[k])]
         if left:  # the rest (eps_l1_exact stays 0 for the separated): all in one call
-            e_ex[left] = exact.eps_l1_exact_batch(pts[left], nrm[left], com, rho, cfg.mu,
-                                                  w[left], [not_fc_hulls.get(k) for k in left])
-            if e_ex_inf is not None:
-                for k in left:
-                    if e_ex[k] > FC_TOL:
-                        e_ex_inf[k] = exact.eps_exact_one(pts[k], nrm[k], com, rho, cfg.mu,
-                                                          w[k], "linf", not_fc_hulls.get(k))
+            exact_of(left, [not_fc_hulls.get(k) for k in left])
         not_fc_hulls.clear()
         e_ex[e_ex <= FC_TOL] = 0.0
         if e_ex_inf is not None:
@@ -398,11 +402,14 @@ def _wrenches_and_reasons(pts, nrm, com, rho, mu, m):
     reason[zero_n & (reason == "")] = "non_finite"
     nrm = np.where(nlen > 1e-12, nrm / np.where(nlen > 1e-12, nlen, 1.0), [0.0, 0.0, 1.0])
     w = primitive_wrenches(pts, nrm, com, rho, mu, m)
-    return w, _reasons(w, pts, nrm, rho, reason), pts, nrm
+    away = np.zeros((g, 6))
+    return w, _reasons(w, pts, nrm, rho, reason, away), pts, nrm, away
 
 
-def _reasons(w, pts, nrm, rho, reason):
-    """Fill in duplicate contacts, screen rejections and rank deficiency ('' = to qhull)."""
+def _reasons(w, pts, nrm, rho, reason, away=None):
+    """Fill in duplicate contacts, screen rejections and rank deficiency ('' = to qhull);
+    ``away`` (G, 6), if given, gets the screen's certificate x of each grasp it rejects
+    (every wrench w . x > 0)."""
     # Repeated contacts: a degenerate four-contact grasp by convention (ARCHITECTURE.md).
     d = np.linalg.norm(pts[:, :, None, :] - pts[:, None, :, :], axis=-1)
     iu = np.triu_indices(4, 1)
@@ -410,8 +417,15 @@ def _reasons(w, pts, nrm, rho, reason):
     reason[dup & (reason == "")] = "duplicate_contacts"
     todo = np.flatnonzero(reason == "")
     if len(todo):
-        sep = _separated(w[todo])
+        sep, x = _separated(w[todo], certificate=True)
+        # Gilbert's iterates creep near the hull; the exact min-norm point certifies most
+        # of the grasps it leaves (407 of 455 non-FC ones in 3,000 benchmark grasps), each
+        # a qhull call saved
+        rest = np.flatnonzero(~sep)
+        sep[rest], x[rest] = _separated_exactly(w[todo[rest]])
         reason[todo[sep]] = "not_force_closure"
+        if away is not None:
+            away[todo[sep]] = x[sep]
     todo = np.flatnonzero(reason == "")
     if len(todo):
         s = np.linalg.svd(w[todo], compute_uv=False)  # (n, 6)
@@ -420,8 +434,34 @@ def _reasons(w, pts, nrm, rho, reason):
     return reason
 
 
-def _separated(w: np.ndarray, iters: int = SCREEN_ITERS) -> np.ndarray:
-    """(n,) bool: a hyperplane through the origin with every wrench strictly on one side.
+def _separated_exactly(w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_separated` by the exact min-norm point of conv(w_g), grasp by grasp
+    (Lawson-Hanson NNLS on ``min |W^T l|^2 + c^2 (sum l - 1)^2``, l >= 0: ~0.1 ms): (n,)
+    bool, True where ``min_j w_j . x > 0`` certifies the origin outside, and x (n, 6).
+    For an FC grasp (the origin inside by a margin eps) every x has some w_j . x <= -eps
+    |x|, so the certificate cannot come from rounding."""
+    from scipy.optimize import nnls
+    n, q = w.shape[:2]
+    done, xs = np.zeros(n, bool), np.zeros((n, 6))
+    b = np.zeros(7)
+    b[6] = NNLS_SUM_WEIGHT
+    a = np.empty((7, q))
+    a[6] = NNLS_SUM_WEIGHT
+    for k in range(n):
+        a[:6] = w[k].T
+        try:
+            lam = nnls(a, b)[0]
+        except RuntimeError:  # its iteration limit: left to qhull
+            continue
+        x = w[k].T @ lam
+        xs[k] = x
+        done[k] = (w[k] @ x).min() > 0.0
+    return done, xs
+
+
+def _separated(w: np.ndarray, iters: int = SCREEN_ITERS, certificate: bool = False):
+    """(n,) bool: a hyperplane through the origin with every wrench strictly on one side
+    (and, with ``certificate``, the points x (n, 6) below).
 
     Gilbert's algorithm for the min-norm point x of conv(w), all grasps at once: when the
     origin is outside, x converges to its projection and ``min_j x.w_j > 0`` certifies
@@ -439,8 +479,9 @@ def _separated(w: np.ndarray, iters: int = SCREEN_ITERS) -> np.ndarray:
         step = s - x
         den = np.einsum("gj,gj->g", step, step)
         t = np.clip(-np.einsum("gj,gj->g", x, step) / np.where(den > 0, den, 1.0), 0.0, 1.0)
+        t[done] = 0.0  # a certified grasp keeps the x that certified it
         x = x + t[:, None] * step
-    return done
+    return (done, x) if certificate else done
 
 
 def _hull_epsilon(w: np.ndarray, volume: bool = True):
