@@ -115,7 +115,7 @@ def eps_l1_exact_batch(points: np.ndarray, normals: np.ndarray, com: np.ndarray,
     (outward normals), ``starts`` per grasp (n, 6) wrenches inside its GWS and ``hulls``
     their ready hulls (or None). :func:`eps_l1_newton_batch` (active-set Newton, all the
     grasps' starts in lock step: 2.8x faster than one grasp at a time on 120 benchmark FC
-    grasps, 5.5x than the cutting planes; docs/metrics.md), with the certified cutting
+    grasps, 17x than the cutting planes, 2026-12-21; docs/metrics.md), with the certified cutting
     planes of :func:`eps_exact_certified` for each grasp it does not answer. A grasp's
     value does not depend on the others in the call."""
     points, normals = np.asarray(points, float), np.asarray(normals, float)
