@@ -11,7 +11,8 @@ import importlib
 import sys
 
 # Order = order in --help.
-SUBCOMMANDS = ("objects", "score", "plan", "shake", "scene", "run", "report", "common")
+SUBCOMMANDS = ("evaluate", "objects", "score", "plan", "shake", "scene", "run", "report",
+               "common")
 
 
 def build_parser() -> argparse.ArgumentParser:

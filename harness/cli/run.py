@@ -6,12 +6,8 @@ from __future__ import annotations
 import sys
 
 
-def register(sub) -> None:
-    p = sub.add_parser("run", help="run an experiment sweep from a TOML config",
-                       description="Tasks = object x strategy x mu x repetition; results in "
-                                   "<sweep.output>/<sweep.name>/ (grasps.csv, trials.csv, "
-                                   "summary.csv, report.md, plots).")
-    p.add_argument("config", help="experiment TOML file (e.g. experiments/quickstart.toml)")
+def add_run_options(p) -> None:
+    """The options `harness run` and `harness evaluate` share (executor, folder, output)."""
     p.add_argument("--workers", type=int, default=None,
                    help="worker processes (default: sweep.workers, 0 = one per core)")
     p.add_argument("--executor", choices=("local", "dask"), default=None,
@@ -26,24 +22,64 @@ def register(sub) -> None:
                         "removes; files no sweep wrote are never removed)")
     p.add_argument("--yes", action="store_true",
                    help="run a sweep over the task limit (10^5 tasks) without asking")
-    p.add_argument("--output", default=None, metavar="DIR",
-                   help="results folder (default: <sweep.output>/<sweep.name>)")
     p.add_argument("--no-report", action="store_true", help="skip report.md and plots")
     p.add_argument("--quiet", action="store_true", help="no progress output")
+
+
+def register(sub) -> None:
+    p = sub.add_parser("run", help="run an experiment sweep from a TOML config",
+                       description="Tasks = object x strategy x mu x repetition; results in "
+                                   "<sweep.output>/<sweep.name>/ (grasps.csv, trials.csv, "
+                                   "summary.csv, report.md, plots).")
+    p.add_argument("config", help="experiment TOML file (e.g. experiments/quickstart.toml)")
+    p.add_argument("--output", default=None, metavar="DIR",
+                   help="results folder (default: <sweep.output>/<sweep.name>)")
+    p.add_argument("--objects", nargs="+", default=None, metavar="NAME|PATH",
+                   help="replace [objects] names: built-ins, models or mesh files (paths "
+                        "relative to the working directory)")
+    p.add_argument("--scale", type=float, default=None,
+                   help="replace [objects] scale (mesh units -> metres; 0.001 for mm)")
+    add_run_options(p)
     p.set_defaults(handler=run)
 
 
+def config_overrides(args) -> dict[str, dict]:
+    """{section: {key: value}} from --objects / --scale (paths made absolute: the config's
+    own relative paths are relative to the config file, a command line's to the cwd)."""
+    objects: dict = {}
+    if args.objects:
+        from harness.experiment.evaluate import resolve_objects
+        objects["names"] = resolve_objects(list(args.objects))
+    if args.scale is not None:
+        objects["scale"] = args.scale
+    return {"objects": objects} if objects else {}
+
+
 def run(args) -> int:
+    from harness.experiment.config import load_config
+    return execute(load_config(args.config, config_overrides(args)), args, prog="run")
+
+
+def execute(cfg, args, prog: str = "run", report_stage: str = "") -> int:
+    """Run ``cfg``'s sweep (and [common] section), then the report; print the result lines.
+
+    ``args`` carries the options of ``add_run_options`` plus ``output``; ``report_stage``
+    prefixes the report's progress lines (``"[4/4] "`` in `harness evaluate`).
+    """
+    import time
     from pathlib import Path
 
-    from harness.experiment.config import load_config
     from harness.experiment.sweep import run_sweep, seal_folder
-    cfg = load_config(args.config)
     command = ["harness", *sys.argv[1:]]
     res = None
     out_dir = Path(args.output).expanduser() if args.output else cfg.results_dir
+
+    def say(s: str) -> None:
+        if not args.quiet:
+            print(f"harness {prog}: {s}", file=sys.stderr, flush=True)
+
     if cfg.runs_sweep:
-        res = run_sweep(cfg, out_dir=args.output, workers=args.workers,
+        res = run_sweep(cfg, out_dir=out_dir, workers=args.workers,
                         executor=args.executor, scheduler=args.scheduler, resume=args.resume,
                         overwrite=args.overwrite, yes=args.yes, progress=not args.quiet,
                         command=command)
@@ -53,28 +89,19 @@ def run(args) -> int:
         # [common]: the common-grasp search (seed 001) into <results>/common/, after the
         # sweep (which already applied the folder rules) or on its own.
         from harness.experiment.common import run_common_section
-        say = (lambda s: None) if args.quiet else \
-            (lambda s: print(f"harness run: {s}", file=sys.stderr, flush=True))
         common = run_common_section(cfg, out_dir, resume=args.resume,
                                     overwrite=args.overwrite, own_folder=res is None,
                                     progress=say, command=command)
     if not args.no_report:
-        import time
-
         from harness.experiment.report import write_report
-        # The report (tables, bootstrap intervals, plots) can take longer than the tasks
-        # of a small sweep (a 6-task sweep: tasks 11.3 s, command 37.7 s): say so.
-        if not args.quiet:
-            print("harness run: writing report.md and plots ...", file=sys.stderr,
-                  flush=True)
+        # The report (tables, bootstrap intervals, plots) is a stage of its own: say so.
+        say(f"{report_stage}writing report.md and plots ...")
         t0 = time.perf_counter()
         write_report(out_dir)
         seal_folder(out_dir, cfg.identity())  # the report's files are the sweep's too
-        if not args.quiet:
-            print(f"harness run: report written in {time.perf_counter() - t0:.1f}s",
-                  file=sys.stderr, flush=True)
+        say(f"{report_stage}report written in {time.perf_counter() - t0:.1f}s")
     if res is not None and res.failed:
-        print(f"harness run: {res.failed} task(s) failed; reasons in "
+        print(f"harness {prog}: {res.failed} task(s) failed; reasons in "
               f"{res.out_dir / 'task_errors.csv'}", file=sys.stderr)
     report = "" if args.no_report else f"; see {out_dir / 'report.md'}"
     if res is not None:

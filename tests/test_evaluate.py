@@ -1,0 +1,104 @@
+"""`harness evaluate MESH`: a user's own file, end to end, and `harness run --objects`.
+
+The mesh is written here, in millimetres and concave (an L-shaped prism), the way a CAD
+export arrives: the command must read it in millimetres, plan on the collision surface,
+shake, and write a report whose Findings name a metric and a strategy of the run.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+import trimesh
+
+from harness.cli import main
+from harness.experiment.evaluate import guess_scale, raw_config
+
+
+def l_prism_mm(path: Path) -> Path:
+    """A 60 x 60 x 30 mm L-shaped prism (legs 25 mm wide), written as an STL."""
+    outline = np.array([[0, 0], [60, 0], [60, 25], [25, 25], [25, 60], [0, 60]], float)
+    fan = np.array([[0, 1, 2], [0, 2, 3], [0, 3, 4], [0, 4, 5]])
+    mesh = trimesh.creation.extrude_triangulation(outline, fan, height=30.0)
+    assert mesh.is_watertight and mesh.volume > 0
+    mesh.export(path)
+    return path
+
+
+@pytest.mark.parametrize(("extent", "scale"), [(0.06, 1.0), (1.9, 1.0), (6.0, 0.01),
+                                                (60.0, 0.001), (1650.0, 0.001)])
+def test_scale_guess_reads_the_unit_from_the_size(extent, scale):
+    assert guess_scale(extent)[0] == scale
+
+
+def test_evaluate_defaults_plan_on_the_collision_surface():
+    raw = raw_config(["/x/part.stl"], 0.001, __import__(
+        "harness.experiment.evaluate", fromlist=["EvaluateOptions"]).EvaluateOptions())
+    assert raw["planner"]["surface"] == "collision"
+    assert raw["objects"]["scale"] == 0.001
+    assert set(raw["planner"]["strategies"]) >= {"near_cm", "medial_point", "random4sp"}
+
+
+@pytest.mark.slow
+def test_evaluate_a_concave_mesh_in_millimetres(tmp_path, capsys):
+    mesh = l_prism_mm(tmp_path / "bracket.stl")
+    out = tmp_path / "eval"
+    rc = main(["evaluate", str(mesh), "--grasps", "4", "--repetitions", "1",
+               "--strategies", "near_cm", "random4sp", "random", "--out", str(out),
+               "--workers", "2"])
+    err = capsys.readouterr().err
+    assert rc == 0, err
+    for stage in ("[1/4]", "[2/4]", "[3/4]", "[4/4]"):
+        assert stage in err
+    assert "millimetres" in err
+    cfg = tomllib.loads((out / "config.toml").read_text())
+    assert cfg["objects"]["scale"] == 0.001
+    assert cfg["planner"]["surface"] == "collision"
+    g = pd.read_csv(out / "grasps.csv")
+    assert set(g["strategy"]) == {"near_cm", "random4sp", "random"}
+    assert len(g) == 12
+    # Contacts in metres on a 6 cm part: the millimetre file was scaled.
+    pts = g[[f"p{i}_{a}" for i in range(4) for a in "xyz"]].to_numpy(float)
+    assert np.isfinite(pts).all()
+    assert 0.0 <= pts.min() and pts.max() <= 0.0605
+    tr = pd.read_csv(out / "trials.csv")
+    assert len(tr) > 12 and tr["status"].notna().all()
+    report = (out / "report.md").read_text()
+    assert "## Findings" in report
+    findings = report.split("## Findings", 1)[1].split("\n## ", 1)[0]
+    assert any(s in findings for s in ("near_cm", "random4sp", "random"))
+    assert any(m in findings for m in ("ε_L1", "ε_Linf", "GWS volume", "P(FC)", "FC"))
+
+
+@pytest.mark.slow
+def test_run_objects_and_scale_override_the_config(tmp_path):
+    mesh = l_prism_mm(tmp_path / "bracket.stl")
+    cfg = tmp_path / "tiny.toml"
+    cfg.write_text(f"""
+[sweep]
+name = "tiny"
+output = "{tmp_path / 'results'}"
+[objects]
+names = ["box"]
+[planner]
+strategies = ["random4sp"]
+iterations = {{random4sp = 200}}
+max_grasps = 3
+[simulation]
+window_s = 0.1
+[disturbances]
+magnitudes = [0.5]
+""")
+    rc = main(["run", str(cfg), "--objects", str(mesh), "--scale", "0.001", "--quiet",
+               "--no-report"])
+    assert rc == 0
+    out = tmp_path / "results" / "tiny"
+    g = pd.read_csv(out / "grasps.csv")
+    assert set(g["object"]) == {"bracket"}
+    resolved = tomllib.loads((out / "config.toml").read_text())
+    assert resolved["objects"]["scale"] == 0.001
+    assert Path(resolved["objects"]["names"][0]).name == "bracket.stl"
