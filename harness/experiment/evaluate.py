@@ -10,7 +10,8 @@ signed axes. The sweep itself is the ordinary one (resumable, deterministic), so
 
 Units: mesh files rarely say theirs. ``guess_scale`` picks metres, centimetres or
 millimetres from the largest extent and the caller says which it picked, so a CAD part
-in millimetres is not simulated as a 100 m object.
+in millimetres is not simulated as a 100 m object (the loader still warns when the
+scaled object is not hand-sized).
 """
 
 from __future__ import annotations
@@ -29,9 +30,6 @@ STRATEGIES = ("uniform", "near_cm", "medial_point", "random4sp", "random")
 # centimetres (2-10 cm objects), >= 10 as millimetres (the CAD default).
 SCALE_RULES = ((2.0, 1.0, "metres"), (10.0, 0.01, "centimetres"), (float("inf"), 0.001,
                                                                      "millimetres"))
-# A hand-sized object after scaling, metres (largest extent); outside it the message
-# asks for an explicit --scale.
-HAND_SIZE_M = (0.01, 0.6)
 
 
 @dataclass(frozen=True)
@@ -91,10 +89,10 @@ def raw_config(objects: list[str], scale: float, opts: EvaluateOptions) -> dict[
 
 
 def default_name(objects: list[str]) -> str:
-    """Results folder name: the first object's stem, ``+N`` for the others."""
+    """Results folder name: the first object's stem, ``-and-N-more`` for the others."""
     stems = [Path(o).stem for o in objects]
     safe = "".join(c if c.isalnum() or c in "-_." else "_" for c in stems[0]).lstrip(".")
-    return (safe or "object") + (f"+{len(stems) - 1}" if len(stems) > 1 else "")
+    return (safe or "object") + (f"-and-{len(stems) - 1}-more" if len(stems) > 1 else "")
 
 
 def resolve_objects(names: list[str]) -> list[str]:
@@ -149,25 +147,9 @@ def scale_for(objects: list[str], scale: float | None, say) -> float:
     return s
 
 
-def check_hand_size(objects: list[str], scale: float, say) -> None:
-    """One line when a scaled object is not something a hand grasps (it still runs)."""
-    import trimesh
-
-    from harness.experiment.config import _is_named_object
-    for f in objects:
-        if _is_named_object(f):
-            continue
-        extent = float(max(trimesh.load(f, force="mesh", process=False).extents)) * scale
-        lo, hi = HAND_SIZE_M
-        if not lo <= extent <= hi:
-            say(f"warning: {Path(f).name} is {extent:.3g} m across after scale {scale:g}, "
-                f"outside a hand's {lo:g}-{hi:g} m; check --scale")
-
-
 def evaluate_config(objects: list[str], opts: EvaluateOptions, say=print):
     """The validated ExperimentConfig of ``harness evaluate`` (relative to the cwd)."""
     from harness.experiment.config import config_from_dict
     objects = resolve_objects(objects)
     scale = scale_for(objects, opts.scale, say)
-    check_hand_size(objects, scale, say)
     return config_from_dict(raw_config(objects, scale, opts), base_dir=Path.cwd())
