@@ -243,8 +243,10 @@ def test_report_numbers_are_recomputed_from_the_tables(tmp_path, rng):
     for png in nums["plots"]:
         data = (tmp_path / png).read_bytes()
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 2000, png
-    assert {"hold_vs_eps.png", "roc.png", "calibration.png", "eps_by_strategy.png",
+    assert {"hold_vs_eps.png", "roc.png", "eps_by_strategy.png",
             "grasps_box.png"} <= set(nums["plots"])
+    # no probability-valued predictor (p_fc) in these tables: no reliability diagram
+    assert "calibration.png" not in nums["plots"] and "No reliability diagram" in md
 
 
 def test_best_predictor_names_the_metric_and_the_paired_difference(tmp_path, rng):
@@ -306,7 +308,10 @@ def test_conditional_and_end_to_end_hold_rate_with_a_never_settled_grasp(tmp_pat
     by = {row["conditional"]: row for row in nums["hold_by_group"]}
     assert_arrays_close([by[False]["hold_rate"], by[True]["hold_rate"]], [0.5, 0.75])
     md = (tmp_path / "report.md").read_text()
-    assert "never disturbed** (did not settle): 1 of 3" in md and "settle_failed 1" in md
+    assert "2 settled, 1 never disturbed" in md
+    assert "never disturbed (did not settle), by status: settle_failed 1 (box 1)" in md
+    # held-in-all as a fraction, with its count
+    assert "end to end 0.333 (1 of 3); conditional on settling 0.500 (1 of 2)" in md
     assert "0.500" in md and "0.750" in md
 
 

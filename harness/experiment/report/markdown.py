@@ -81,17 +81,27 @@ def _object_file_name(name: str) -> str:
     return f"grasps_{safe}.png"
 
 
-def write_report(out_dir: str | Path) -> dict:
+def write_report(out_dir: str | Path, progress=None) -> dict:
     """Compute the numbers, draw the plots and write report.md + report.json in out_dir.
 
-    A folder with a common-grasp output (``common/common.md``, the [common] section) gets
-    it in the report; one with only that output (no grasp sweep) a report of it alone."""
+    ``progress(text)`` is told each stage as it starts (``harness report`` prints them on
+    stderr). report.json's ``tables`` records the rows / bytes / SHA-256 of the tables
+    read, which ``harness report`` checks before trusting them again
+    (:mod:`~harness.experiment.report.folder`). A folder with a common-grasp output
+    (``common/common.md``, the [common] section) gets it in the report; one with only
+    that output (no grasp sweep) a report of it alone."""
+    from harness.experiment.report.folder import table_digests
+    say = progress or (lambda text: None)
     out_dir = Path(out_dir)
     if not (out_dir / "grasps.csv").is_file() and (out_dir / COMMON_MD).is_file():
         return _write_common_only_report(out_dir)
+    say("tables ...")
+    digests = table_digests(out_dir)
     tables = load_tables(out_dir)
     cfg = report_config(out_dir)
+    say("numbers (bootstrap CIs) ...")
     nums = compute_numbers(tables)
+    nums["tables"] = digests
     nums["config_note"] = cfg["note"]
     sources, grip = cfg["sources"], cfg["grip_force_n"]
     g = prepare_grasps(tables["grasps"])
@@ -105,9 +115,11 @@ def write_report(out_dir: str | Path) -> dict:
     if nums["fidelity"]:
         from harness.experiment.fidelity import plot_break_vs_capacity
         drawers.append(("fidelity.png", lambda p: plot_break_vs_capacity(trials, p)))
+    say("plots ...")
     for name, fn in drawers:
         if fn(out_dir / name):
             plots[name] = name
+    say("grasp pictures ...")
     pictures = plot_grasp_pictures(g, sources, lambda n: out_dir / _object_file_name(n),
                                    scale=cfg["scale"], density=cfg["density"])
     nums["pictures"] = pictures
@@ -115,67 +127,195 @@ def write_report(out_dir: str | Path) -> dict:
     nums["plots"] = sorted(plots) + sorted(pictures.values())
     nums["common"] = COMMON_MD.as_posix() if (out_dir / COMMON_MD).is_file() else None
     nums = _clean(nums)
+    say("report.md, report.json ...")
     write_json_atomic(nums, out_dir / "report.json")
     write_atomic(out_dir / "report.md", _markdown(out_dir, nums, tables, g, plots))
     return nums
 
 
+def _label(p: str | None) -> str:
+    return METRIC_LABEL.get(p, p) if p else "n/a"
+
+
+def _frac(k: int, n: int) -> str:
+    """Held-in-all and the like: always a fraction, with its count."""
+    return f"{k / n:.3f} ({k} of {n})" if n else "n/a (0 grasps)"
+
+
+def _rate(x) -> str:
+    return "n/a" if x is None else f"{x:,.0f}"
+
+
+def _findings(nums: dict) -> list[str]:
+    """The answers, a line each, with the evidence that decides them."""
+    f = nums.get("findings") or {}
+    L = ["## Findings", ""]
+    m = f.get("metric", {})
+    e2e, cond = m.get("end_to_end|fc_only", {}), m.get("settled|fc_only", {})
+    if "best" in e2e:
+        t = (f"- **Metric**: among force-closure grasps, end to end, **{_label(e2e['best'])}**"
+             f" (`{e2e['best']}`) predicts held-in-all best: AUC {_f(e2e['best_auc'])} "
+             f"{_ci(e2e['best_ci'])}")
+        if "runner_up" in e2e:
+            verdict = ("ahead: the paired CI excludes 0" if e2e["decided"] else
+                       "**not distinguishable**: the paired CI covers 0")
+            t += (f"; next {_label(e2e['runner_up'])} {_f(e2e['runner_up_auc'])} "
+                  f"{_ci(e2e['runner_up_ci'])}; difference {_f(e2e['difference'], '+.3f')} "
+                  f"{_ci(e2e['difference_ci'], '+.3f')} (paired bootstrap, "
+                  f"{e2e['paired_grasps']} grasps): {verdict}")
+        if "best" in cond:
+            same = cond.get("best") == e2e.get("best") and \
+                cond.get("runner_up") == e2e.get("runner_up")
+            t += (f". Conditional on settling: {'the same order, ' if same else ''}"
+                  f"{_label(cond['best'])} {_f(cond['best_auc'])} {_ci(cond['best_ci'])}")
+            if "runner_up" in cond:
+                t += (f" vs {_label(cond['runner_up'])} {_f(cond['runner_up_auc'])}, "
+                      f"difference {_ci(cond['difference_ci'], '+.3f')}: "
+                      + ("ahead" if cond["decided"] else "not distinguishable"))
+        L.append(t + ".")
+    else:
+        L.append(f"- **Metric**: no answer among force-closure grasps "
+                 f"({e2e.get('note', 'no predictor with a defined AUC')}).")
+    L += _strategy_findings(f, nums)
+    L += _loss_findings(f.get("losses") or {}, nums)
+    if nums.get("predictors_not_computed"):
+        nc = ", ".join(f"{_label(p)} (`{p}`)" for p in nums["predictors_not_computed"])
+        L.append(f"- **Not computed** in this sweep (absent or all empty in grasps.csv; "
+                 f"[metrics] metrics = {nums.get('metrics_config') or 'n/a'}): {nc}; the "
+                 "tables and plots below leave them out.")
+    return L + [""]
+
+
+def _verdict_text(a: dict) -> str:
+    v = a.get("verdict", "")
+    return "**not distinguishable** (the CI of the difference covers 0)" \
+        if v == "not distinguishable" else ("ahead (the CI of the difference excludes 0)"
+                                            if v == "ahead" else v)
+
+
+def _strategy_findings(f: dict, nums: dict) -> list[str]:
+    L = []
+    h = f.get("hold") or {}
+    if "best" in h:
+        t = (f"- **Hold**: **{h['best']}** gives the most grasps held in every disturbance "
+             f"(end to end): {_f(h['value'])} {_ci(h['ci'])} of its shaken grasps")
+        if "runner_up" in h:
+            t += (f"; next {h['runner_up']} {_f(h['runner_up_value'])} "
+                  f"{_ci(h['runner_up_ci'])}; difference {_f(h['difference'], '+.3f')} "
+                  f"{_ci(h['difference_ci'], '+.3f')}: {_verdict_text(h)}")
+        L.append(t + ".")
+    e = f.get("eps") or {}
+    if "best" in e:
+        lab = _label(e["column"])
+        t = (f"- **ε**: **{e['best']}** plans the highest {lab}, normalised per object (÷ "
+             f"the object's median {lab} over its FC grasps, so objects of different ε "
+             f"scales pool): median {_f(e['value'])} {_ci(e['ci'])}")
+        if "runner_up" in e:
+            t += (f"; next {e['runner_up']} {_f(e['runner_up_value'])} "
+                  f"{_ci(e['runner_up_ci'])}; difference {_f(e['difference'], '+.3f')} "
+                  f"{_ci(e['difference_ci'], '+.3f')}: {_verdict_text(e)}")
+        L.append(t + ".")
+    r = f.get("rate") or {}
+    if "best" in r:
+        cap = nums.get("max_grasps")
+        parts = []
+        for row in sorted(nums["strategies"], key=lambda x: -(x["fc_per_s"] or -1)):
+            if row["fc_per_s"] is None:
+                continue
+            ge = "≥ " if row["rate_kind"] == "lower bound" else ""
+            txt = f"{row['strategy']} {ge}{_rate(row['fc_per_s'])}/s"
+            if row["tasks_capped"]:
+                txt += f" ({row['tasks_capped']} of {row['tasks']} tasks at the cap)"
+            parts.append(txt)
+        exact = [x for x in nums["strategies"] if x["fc_per_s_uncapped"] is not None]
+        best_exact = max(exact, key=lambda x: x["fc_per_s_uncapped"]) if exact else None
+        t = ("- **Speed**: distinct FC grasps per second of planning (found × FC ratio ÷ "
+             "plan_s, timings.csv): " + ", ".join(parts) + f". **{r['best']}** is the "
+             f"fastest" + (f"; against {r['runner_up']}: {r['verdict']}"
+                          if "runner_up" in r else ""))
+        if any(x["tasks_capped"] for x in nums["strategies"]):
+            t += (f". `found` stops at max_grasps = {cap} and timings.csv does not record "
+                  "how many distinct grasps the budget found (the planner's found_total), "
+                  "so a capped rate is a lower bound: it measures the cap and the clock")
+            if best_exact is not None:
+                t += (f"; the fastest rate not bounded by the cap (tasks below it) is "
+                      f"{best_exact['strategy']}'s {_rate(best_exact['fc_per_s_uncapped'])}/s")
+        elif cap is None:
+            t += ". (max_grasps unknown: config.toml unreadable; a capped rate would be a "\
+                 "lower bound)"
+        L.append(t + ".")
+    return L
+
+
+def _loss_findings(lo: dict, nums: dict) -> list[str]:
+    empty = lo.get("empty_tasks") or []
+    failed = lo.get("failed_tasks") or []
+    t = "- **Lost before the disturbance**: "
+    bits = []
+    if empty:
+        bits.append("tasks that found no grasp: " + ", ".join(
+            f"{e['task_id']} ({_f(e['found'], '.0f')} found from "
+            f"{_f(e['candidates'], '.0f')} candidates)" for e in empty))
+    else:
+        bits.append("every task found grasps")
+    bits.append("failed tasks: " + (", ".join(f"{x['task_id']} ({x['status']}: "
+                                              f"{x['error'] or 'see task_errors.csv'})"
+                                              for x in failed) if failed else "none"))
+    by = nums.get("never_disturbed_by_status") or {}
+    per = lo.get("not_disturbed_by_object") or {}
+    if by:
+        bits.append("grasp units never disturbed (did not settle), by status: " + "; ".join(
+            f"{st} {n} (" + ", ".join(f"{o} {v[st]}" for o, v in per.items() if v.get(st))
+            + ")" for st, n in by.items()))
+    else:
+        bits.append("every shaken grasp settled")
+    geo = lo.get("geometry_mismatch_by_object") or {}
+    if geo:
+        bad = {o: n for o, n in geo.items() if n}
+        bits.append("geometry check (geometry_mismatch: a planned contact off the collision "
+                    "parts): " + (", ".join(f"{o} {n}" for o, n in bad.items()) if bad
+                                  else f"0 on each of {', '.join(geo)}"))
+    return [t + "; ".join(bits) + "."]
+
+
 def _markdown(out_dir: Path, nums: dict, tables: dict, g, plots: dict) -> str:
     h = nums["hold"]
     e, s = h["end_to_end"], h["settled"]
-    why = ", ".join(f"{k} {v}" for k, v in nums["never_disturbed_by_status"].items())
     L = [f"# Sweep report: {out_dir.name}", ""]
-    L += [f"- tasks: {nums['tasks']} ({nums['tasks_failed']} failed"
+    L += _findings(nums)
+    L += ["## Sweep", "",
+          f"- tasks: {nums['tasks']} ({nums['tasks_failed']} failed"
           + (", see task_errors.csv)" if nums["tasks_failed"] else ")"),
           f"- grasps: {nums['grasps']} scored, {nums['grasps_shaken']} shaken, "
-          f"{nums['grasps_settled']} settled; trials: {nums['trials']} "
-          f"({nums['control_trials']} zero-disturbance controls, not hold trials)",
-          f"- **never disturbed** (did not settle): {nums['grasps_never_disturbed']} of "
-          f"{nums['grasps_shaken']} shaken grasps" + (f" ({why})" if why else "")
-          + "; per object and strategy below (Settle outcome)",
+          f"{nums['grasps_settled']} settled, {nums['grasps_never_disturbed']} never "
+          f"disturbed; trials: {nums['trials']} ({nums['control_trials']} "
+          "zero-disturbance controls, not hold trials)",
           f"- force-closure ratio (analytic, 8-edge cones): {_f(nums['fc_ratio'])}",
-          f"- hold rate, end to end: {_f(e['hold_rate'])} {_ci(e['hold_rate_ci'])} "
-          f"({e['trials_held']} of {e['trials']} trials); conditional on settling: "
-          f"{_f(s['hold_rate'])} {_ci(s['hold_rate_ci'])} ({s['trials_held']} of "
-          f"{s['trials']})",
-          f"- held in every disturbance: {e['held_all']} of {e['grasps']} shaken grasps "
-          f"(end to end), {s['held_all']} of {s['grasps']} settled grasps", ""]
+          f"- hold rate (held trials / trials), end to end: {_f(e['hold_rate'])} "
+          f"{_ci(e['hold_rate_ci'])} ({e['trials_held']} of {e['trials']} trials); "
+          f"conditional on settling: {_f(s['hold_rate'])} {_ci(s['hold_rate_ci'])} "
+          f"({s['trials_held']} of {s['trials']})",
+          f"- held in every disturbance (fraction of grasps): end to end "
+          f"{_frac(e['held_all'], e['grasps'])}; conditional on settling "
+          f"{_frac(s['held_all'], s['grasps'])}", ""]
     if nums.get("config_note"):
         L += [f"Note: {nums['config_note']}.", ""]
     if nums["settle_source"] != "grasps.csv settled":
         L += [f"Note: {nums['settle_source']} (tables from before the settle outcome).", ""]
-
-    L += ["## Which metric predicts the simulated hold best?", "",
-          "Label: the grasp held in every disturbance it was shaken with. AUC from the "
-          "Mann–Whitney rank statistic with a 95 % percentile bootstrap CI (1000 "
-          "resamples of grasps); the difference between the two best is a paired "
-          "bootstrap (same resamples for both), decided only where its CI excludes 0. "
-          "Among force-closure grasps is the planners' question (their grasps are all FC); "
-          "pooled includes the non-FC control grasps, which inflates every AUC.", "",
-          "Predictors (grasps.csv columns): FC = force_closure and ε_L1 / ε_Linf = eps_l1 / "
-          "eps_linf with 8-edge cones; FC (circular) = fc_exact and exact ε_L1 = "
-          "eps_l1_exact with circular cones; robust ε_L1 = eps_robust (mean ε_L1 over "
-          "perturbed copies) and P(FC) = p_fc (their FC fraction); GWS volume = volume. "
-          "Those absent or all NaN in grasps.csv are not listed.", ""]
-    for key, b in nums["best_predictor"].items():
-        pop, scope = key.split("|")
-        where = ("among FC grasps" if scope == "fc_only" else "pooled") + ", " + \
-            POPULATION_TEXT[pop]
-        L.append(f"- {where}: {_best_text(b)}")
-    L.append("")
     if nums.get("ramp_only"):
         L += ["**Every disturbance of this sweep is a ramp** (disturbances.profile = "
               "\"ramp\"): it grows until the grasp breaks, so no trial is 'held' and the "
               "hold statistics below are 0 by construction. The outcome is the breaking "
               "magnitude: see *Which metric predicts the breaking magnitude best?*", ""]
     L += _predictor_tables(nums)
-    for pop in POPULATIONS:
-        c = nums["confusion"][pop]
-        L += [f"Force closure vs held in every disturbance, {POPULATION_TEXT[pop]}:", "",
-              "| | held in all | not |", "|---|---|---|",
-              f"| force closure | {c['fc_held']} | {c['fc_not_held']} |",
-              f"| not force closure | {c['not_fc_held']} | {c['not_fc_not_held']} |", ""]
-
+    c1, c2 = (nums["confusion"][p] for p in POPULATIONS)
+    L += ["Force closure vs held in every disturbance (grasps):", "",
+          "| | held in all, end to end | not | held in all, settled | not |",
+          "|---|---|---|---|---|",
+          f"| force closure | {c1['fc_held']} | {c1['fc_not_held']} | {c2['fc_held']} | "
+          f"{c2['fc_not_held']} |",
+          f"| not force closure | {c1['not_fc_held']} | {c1['not_fc_not_held']} | "
+          f"{c2['not_fc_held']} | {c2['not_fc_not_held']} |", ""]
     L += _break_section(nums)
     L += _settle_section(tables, g)
     L += _hold_group_section(nums)
@@ -194,14 +334,17 @@ def _markdown(out_dir: Path, nums: dict, tables: dict, g, plots: dict) -> str:
     else:
         L += ["None recorded (timings.csv / task markers).", ""]
     L += ["## Plots", ""]
-    titles = {"hold_vs_eps.png": "Hold rate vs ε_L1 (binned, 95 % CI)",
-              "roc.png": "ROC curves", "calibration.png": "Calibration",
-              "eps_by_strategy.png": "ε_L1 per strategy",
+    titles = {"hold_vs_eps.png": "Held in every disturbance vs ε (binned, 95 % CI)",
+              "roc.png": "ROC curves",
+              "calibration.png": "Reliability of P(FC): observed hold vs predicted probability",
+              "eps_by_strategy.png": "ε per strategy, one panel per object",
               "breaking_vs_eps.png": "Breaking magnitude vs ε · grip force",
               "fidelity.png": "Simulated break vs analytic capacity"}
     for name, title in titles.items():
         if name in plots:
             L += [f"### {title}", "", f"![{title}]({name})", ""]
+            if plots[name] != name:
+                L += [plots[name], ""]
     metric = METRIC_LABEL.get(nums.get("picture_rank_metric") or "eps_l1", "ε_L1")
     for obj, name in nums["pictures"].items():
         L += [f"### {obj}: best and worst grasp per strategy (by {metric})", "",
@@ -209,6 +352,9 @@ def _markdown(out_dir: Path, nums: dict, tables: dict, g, plots: dict) -> str:
     if "breaking_vs_eps.png" not in plots:
         L += ["(No breaking-magnitude plot: no trial has a break_magnitude; use "
               "disturbances.mode = \"bisect\" or profile = \"ramp\".)", ""]
+    if "calibration.png" not in plots:
+        L += ["(No reliability diagram: it needs a probability-valued predictor, P(FC) = "
+              "p_fc, which this sweep did not compute.)", ""]
     L += _common_section(out_dir)
     L += ["Every number above is in report.json. Files: grasps.csv, trials.csv, summary.csv "
           "(deterministic), timings.csv (wall-clock), task_errors.csv, config.toml "
@@ -251,56 +397,74 @@ def _break_section(nums: dict) -> list[str]:
     return out + [""]
 
 
-def _best_text(b: dict) -> str:
-    if "best" not in b:
-        return b.get("note", "n/a")
-    name = METRIC_LABEL.get(b["best"], b["best"])
-    t = f"**{name}** (`{b['best']}`), AUC {_f(b['best_auc'])} {_ci(b['best_ci'])}"
-    if "runner_up" not in b:
-        return t + f" ({b.get('note', '')})"
-    other = METRIC_LABEL.get(b["runner_up"], b["runner_up"])
-    verdict = "ahead" if b["decided"] else "not distinguishable: the CI covers 0"
-    return (t + f"; next {other} AUC {_f(b['runner_up_auc'])} {_ci(b['runner_up_ci'])}; "
-            f"difference {_f(b['difference'], '+.3f')} {_ci(b['difference_ci'], '+.3f')} "
-            f"on {b['paired_grasps']} grasps ({verdict})")
+SCOPE_COLUMNS = (("end_to_end", "fc_only"), ("settled", "fc_only"), ("end_to_end", "pooled"),
+                 ("settled", "pooled"))
 
 
 def _predictor_tables(nums: dict) -> list[str]:
+    """One AUC table (predictor x population x scope); constant predictors collapsed into
+    one line; per-strategy AUCs and Spearman ρ are in report.json."""
     rows = nums["predictor_rows"]
-    out = []
-    for pop in POPULATIONS:
-        pr = [r for r in rows if r["population"] == pop]
-        scopes = list(dict.fromkeys(r["scope"] for r in pr))
-        preds = list(dict.fromkeys(r["predictor"] for r in pr))
-        if not pr:
-            continue
-        by = {(r["scope"], r["predictor"]): r for r in pr}
-        head = []
-        for sc in scopes:
-            r0 = next(r for r in pr if r["scope"] == sc)
-            n = max(by[(sc, p)]["n"] for p in preds)
-            held = max(by[(sc, p)]["n_held"] for p in preds)
-            name = {"pooled": "pooled", "fc_only": "FC only"}.get(sc, sc.split(":", 1)[-1])
-            head.append(f"{name} (n {n}, {held} held)" if r0 else name)
-        out += [f"AUC [95 % CI]; Spearman ρ vs the grasp's hold rate — "
-                f"{POPULATION_TEXT[pop]}:", "",
-                "| predictor | " + " | ".join(head) + " |",
-                "|---" * (len(head) + 1) + "|"]
-        notes = []
-        for p in preds:
-            cells = []
-            for sc in scopes:
-                r = by[(sc, p)]
-                cell = f"{_f(r['auc'])} {_ci(r['ci'])}; ρ {_f(r['spearman'])}" \
-                    if r["auc"] is not None else f"n/a; ρ {_f(r['spearman'])}"
-                if r["note"]:
-                    notes.append(f"{p}, {sc}: {r['note']}")
-                    cell += f" ({len(notes)})"
-                cells.append(cell)
-            out.append(f"| {METRIC_LABEL.get(p, p)} | " + " | ".join(cells) + " |")
-        out.append("")
-        if notes:
-            out += [f"({i}) {t}" for i, t in enumerate(notes, 1)] + [""]
+    if not rows:
+        return []
+    by = {(r["population"], r["scope"], r["predictor"]): r for r in rows}
+    preds = list(dict.fromkeys(r["predictor"] for r in rows))
+    head = []
+    for pop, sc in SCOPE_COLUMNS:
+        n = max((by[(pop, sc, p)]["n"] for p in preds if (pop, sc, p) in by), default=0)
+        held = max((by[(pop, sc, p)]["n_held"] for p in preds if (pop, sc, p) in by),
+                   default=0)
+        where = "FC only" if sc == "fc_only" else "pooled"
+        pp = "end to end" if pop == "end_to_end" else "settled"
+        head.append(f"{where}, {pp} (n {n}, {_f(held / n if n else None)} held in all)")
+    out = ["## Predictors of the simulated hold", "",
+           "AUC of 'held in every disturbance' (Mann–Whitney, ties one half) with a 95 % "
+           "percentile bootstrap CI (1000 resamples of grasps, shared by the predictors of "
+           "a column). FC only is the planners' question (their grasps are all FC); pooled "
+           "includes the non-FC control grasps (strategy random), which inflates every AUC. "
+           "Predictors: FC = force_closure and ε_L1 / ε_Linf = eps_l1 / eps_linf with "
+           "8-edge cones; FC (circular) = fc_exact and exact ε_L1 = eps_l1_exact with "
+           "circular cones; robust ε_L1 = eps_robust and P(FC) = p_fc (their FC fraction "
+           "over perturbed copies); GWS volume = volume. Per strategy and Spearman ρ: "
+           "report.json (predictor_rows).", "",
+           "| predictor | " + " | ".join(head) + " |", "|---" * (len(head) + 1) + "|"]
+    notes = []
+    for p in preds:
+        cells = []
+        for pop, sc in SCOPE_COLUMNS:
+            r = by.get((pop, sc, p))
+            if r is None:
+                cells.append("n/a")
+            elif r.get("constant"):
+                cells.append("constant")
+            elif r["auc"] is None:
+                cells.append("n/a")
+            else:
+                cells.append(f"{_f(r['auc'])} {_ci(r['ci'])}")
+            if r is not None and r["n_missing"]:
+                notes.append(f"{_label(p)}, {pop} {sc}: {r['n_missing']} grasps without a "
+                             "value left out")
+            if r is not None and r["auc"] is None and r["note"] and not r.get("constant"):
+                notes.append(f"{_label(p)}, {pop} {sc}: {r['note']}")
+        out.append(f"| {_label(p)} | " + " | ".join(cells) + " |")
+    out.append("")
+    const = nums.get("constant_predictors") or {}
+    shown = {f"{pop}|{sc}" for pop, sc in SCOPE_COLUMNS}
+    if const:
+        parts = []
+        for p, where in const.items():
+            w = [x for x in where if x in shown]
+            strat = sorted({x.split("strategy:", 1)[1] for x in where if "strategy:" in x})
+            txt = ", ".join(x.replace("end_to_end|", "end to end ").replace(
+                "settled|", "settled ").replace("fc_only", "FC only") for x in w)
+            if strat:
+                txt += ("; " if txt else "") + "within strategy " + ", ".join(strat)
+            parts.append(f"{_label(p)} ({txt})")
+        out += ["Constant predictors (one value on every grasp of the population: AUC 0.5 "
+                "by ties, no information, left out of the ranking): " + "; ".join(parts)
+                + ".", ""]
+    if notes:
+        out += [f"- {t}" for t in dict.fromkeys(notes)] + [""]
     return out
 
 
@@ -328,7 +492,8 @@ def _hold_group_section(nums: dict) -> list[str]:
         key.setdefault(tuple(r[c] for c in groups), {})[r["conditional"]] = r
     out = ["## Hold per object and strategy", "",
            "End to end (every shaken grasp) and conditional on settling; hold rate = held "
-           "trials / trials; held in all = grasps held in every disturbance.", "",
+           "trials / trials; held in all = fraction of the grasps held in every "
+           "disturbance.", "",
            "| " + " | ".join(groups) + " | grasps | hold rate e2e | held in all e2e | "
            "settled grasps | hold rate settled | held in all settled |",
            "|---" * (len(groups) + 6) + "|"]
@@ -336,28 +501,40 @@ def _hold_group_section(nums: dict) -> list[str]:
         a, b = both.get(False, {}), both.get(True, {})
         out.append("| " + " | ".join(str(v) for v in k) +
                    f" | {a.get('grasps', 0)} | {_f(a.get('hold_rate'))} | "
-                   f"{a.get('held_all', 0)} | {b.get('grasps', 0)} | "
-                   f"{_f(b.get('hold_rate'))} | {b.get('held_all', 0)} |")
+                   f"{_f(a.get('held_all_ratio'))} | {b.get('grasps', 0)} | "
+                   f"{_f(b.get('hold_rate'))} | {_f(b.get('held_all_ratio'))} |")
     return out + [""]
 
 
 def _strategy_section(nums: dict) -> list[str]:
+    cap = nums.get("max_grasps")
     out = ["## Strategies compared", "",
-           "found = grasps the planner returned (timings.csv); scored = the uniform random "
-           "subset scored and shaken (planner.keep_grasps); FC ratio over the scored grasps; "
-           "**FC/s = found × FC ratio / planning wall time** (timings.csv plan_s, summed "
-           "over tasks; wall-clock, varies run to run); distinct contacts = distinct surface "
-           "samples used by the scored grasps (at most 4 × scored). Hold rates with 95 % "
-           "cluster-bootstrap CIs (resampling grasps).", "",
-           "| strategy | tasks | found | scored | FC ratio | FC/s | distinct contacts | "
-           "ε_L1 median [q25, q75] | settled | hold rate e2e | hold rate settled | "
-           "held-all e2e | held-all settled |", "|---" * 13 + "|"]
+           "found = grasps the planner returned (timings.csv), at most max_grasps = "
+           f"{cap} per task; scored = the uniform random subset scored and shaken "
+           "(planner.keep_grasps); FC ratio over the scored grasps; **FC/s = found × FC "
+           "ratio / planning wall time** (timings.csv plan_s, summed over tasks; "
+           "wall-clock, varies run to run; 95 % CI resampling tasks), **≥ where a task hit "
+           "max_grasps** (a lower bound: timings.csv does not record the uncapped count); "
+           "FC/s below cap = the same over the tasks below max_grasps (exact); distinct "
+           "contacts = distinct surface samples used by the scored grasps (at most 4 × "
+           "scored); ε median [q25, q75] of the raw ε (objects pooled) and ε norm. = ε / "
+           "the object's median FC ε (objects comparable). Hold rates with 95 % "
+           "cluster-bootstrap CIs (resampling grasps); held-all = fraction of grasps held "
+           "in every disturbance.", "",
+           "| strategy | tasks | found | capped tasks | scored | FC ratio | FC/s | FC/s below "
+           "cap | distinct contacts | ε median [q25, q75] | ε norm. median [95 % CI] | "
+           "settled | hold rate e2e | hold rate settled | held-all e2e | held-all settled |",
+           "|---" * 16 + "|"]
     for r in nums["strategies"]:
+        ge = "≥ " if r.get("rate_kind") == "lower bound" else ""
         out.append(
-            f"| {r['strategy']} | {r['tasks']} | {r['found']} | {r['grasps']} | "
-            f"{_f(r['fc_ratio'])} | {_f(r['fc_per_s'], '.1f')} | {r['distinct_contacts']} | "
+            f"| {r['strategy']} | {r['tasks']} | {r['found']} | {r['tasks_capped']} | "
+            f"{r['grasps']} | {_f(r['fc_ratio'])} | {ge}{_f(r['fc_per_s'], '.1f')} "
+            f"{_ci(r['fc_per_s_ci'], '.0f')} | {_f(r['fc_per_s_uncapped'], '.1f')} | "
+            f"{r['distinct_contacts']} | "
             f"{_f(r['eps_l1_median'], '.4f')} [{_f(r['eps_l1_q25'], '.4f')}, "
-            f"{_f(r['eps_l1_q75'], '.4f')}] | {r['grasps_settled']}/{r['grasps_shaken']} | "
+            f"{_f(r['eps_l1_q75'], '.4f')}] | {_f(r['eps_norm_median'], '.2f')} "
+            f"{_ci(r['eps_norm_ci'], '.2f')} | {r['grasps_settled']}/{r['grasps_shaken']} | "
             f"{_f(r['hold_rate'])} {_ci(r['hold_rate_ci'])} | "
             f"{_f(r['hold_rate_settled'])} {_ci(r['hold_rate_settled_ci'])} | "
             f"{_f(r['held_all_ratio'])} | {_f(r['held_all_ratio_settled'])} |")

@@ -21,18 +21,21 @@ from harness.core.errors import HarnessError
 from harness.experiment.stats import (
     BOOTSTRAP,
     auc,
-    auc_bootstrap_ci,
     cluster_bootstrap_ci,
     paired_auc_difference,
+    resample_counts,
     resampled_spearman,
     seeded_rng,
     spearman,
+    weighted_auc,
 )
 
 # Every grasps.csv score column that can predict the hold (those present are used).
 PREDICTORS = ("force_closure", "fc_exact", "eps_l1", "eps_l1_exact", "eps_linf",
               "eps_robust", "p_fc", "volume")
 BINARY_PREDICTORS = ("force_closure", "fc_exact")
+# Predictors whose value is a probability (a reliability diagram is meaningful for them).
+PROBABILITY_PREDICTORS = ("p_fc",)
 POPULATIONS = ("end_to_end", "settled")
 # Per-grasp hold rate of each population (grasps.csv, harness.experiment.pipeline).
 RATE_COLUMN = {"end_to_end": "hold_rate", "settled": "hold_rate_settled"}
@@ -68,7 +71,18 @@ def load_tables(out_dir: str | Path) -> dict:
         markers.append({"object": m.get("object"), "task_id": m.get("task_id"),
                         "decomposition_warnings": m.get("decomposition_warnings") or []})
     t["markers"] = markers
+    t["config"] = _raw_config(out_dir)
     return t
+
+
+def _raw_config(out_dir: Path) -> dict:
+    """config.toml as plain TOML (the few keys the numbers need: planner.max_grasps,
+    metrics.metrics); {} when absent or unreadable (report_config names the problem)."""
+    import tomllib
+    try:
+        return tomllib.loads((out_dir / "config.toml").read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+        return {}
 
 
 def _as_bool(col):
@@ -171,7 +185,20 @@ def compute_numbers(tables: dict) -> dict:
     nums["best_predictor"] = {f"{p}|{s}": best_predictor(g, rows, p, s)
                               for p in POPULATIONS for s in ("fc_only", "pooled")}
     nums["confusion"] = {p: _confusion(population(g, p)) for p in POPULATIONS}
-    nums["strategies"] = strategy_rows(g, tm)
+    cfg = tables.get("config") or {}
+    max_grasps = (cfg.get("planner") or {}).get("max_grasps")
+    nums["max_grasps"] = int(max_grasps) if isinstance(max_grasps, int) and max_grasps > 0 \
+        else None
+    nums["strategies"] = strategy_rows(g, tm, nums["max_grasps"])
+    nums["predictors_not_computed"] = [p for p in PREDICTORS
+                                       if p not in nums["predictors_used"]]
+    nums["predictors_all_nan"] = [p for p in nums["predictors_not_computed"]
+                                  if p in tables["grasps"]]
+    nums["metrics_config"] = list((cfg.get("metrics") or {}).get("metrics") or [])
+    nums["constant_predictors"] = constant_predictors(rows)
+    nums["identical_predictors"] = identical_predictors(population(g, "end_to_end"),
+                                                        nums["predictors_used"])
+    nums["reliability"] = reliability(g)
     if len(tr) and "grasp_id" in tr:
         settle = settle_table(tr, g)
         nums["settle_table"] = _records(settle)
@@ -195,6 +222,8 @@ def compute_numbers(tables: dict) -> dict:
         nums["best_break_predictor"] = {s: best_break_predictor(g, tr, nums[
             "break_predictors"], s) for s in ("fc_only", "pooled")}
     nums["ramp_only"] = _ramp_only(tr)
+    nums["losses"] = losses(g, tm, tables.get("task_errors"), nums.get("settle_table", []))
+    nums["findings"] = findings(g, nums)
     return nums
 
 
@@ -307,10 +336,14 @@ def _hold_summary(d, pop: str, tag: str) -> dict:
     tcol = TRIALS_COLUMN[pop]
     k, n = d["trials_held"].to_numpy(float), d[tcol].to_numpy(float)
     lo, hi = cluster_bootstrap_ci(k, n, _rng(tag)) if len(d) else (math.nan, math.nan)
+    y = d["held_all"].to_numpy(float)
+    h_ci = cluster_bootstrap_ci(y, np.ones(len(y)), _rng(tag + "|held_all")) if len(y) \
+        else (math.nan, math.nan)
     return {"grasps": int(len(d)), "trials": int(n.sum()), "trials_held": int(k.sum()),
             "hold_rate": _num(k.sum() / n.sum()) if n.sum() else None,
             "hold_rate_ci": [_num(lo), _num(hi)], "held_all": int(d["held_all"].sum()),
-            "held_all_ratio": _num(float(d["held_all"].mean())) if len(d) else None}
+            "held_all_ratio": _num(float(d["held_all"].mean())) if len(d) else None,
+            "held_all_ratio_ci": [_num(h_ci[0]), _num(h_ci[1])]}
 
 
 def _confusion(d) -> dict:
@@ -340,17 +373,28 @@ def predictor_rows(g, predictors: tuple[str, ...] | None = None) -> list[dict]:
         for scope, d in _scopes(population(g, pop)):
             y_all = d["held_all"].to_numpy(bool)
             rate_all = d[RATE_COLUMN[pop]].to_numpy(float)
+            # one resample matrix per (population, scope), shared by its predictors
+            w_all = resample_counts(len(d), _rng(f"auc|{pop}|{scope}")) if len(d) else None
             for col in cols:
                 s = _as_float(d[col]).to_numpy() if col in d else np.full(len(d), np.nan)
                 ok = np.isfinite(s)
                 s, y, rate = s[ok], y_all[ok], rate_all[ok]
                 a = auc(s, y)
-                lo, hi = auc_bootstrap_ci(s, y, _rng(f"auc|{pop}|{scope}|{col}"))
+                lo = hi = math.nan
+                if math.isfinite(a) and len(s) >= 2:
+                    if np.ptp(s) == 0:
+                        lo = hi = 0.5  # every resample with both classes ties at 0.5
+                    else:
+                        boot = weighted_auc(s, y, w_all[:, ok])
+                        boot = boot[np.isfinite(boot)]
+                        if len(boot):
+                            lo, hi = np.quantile(boot, [0.025, 0.975])
                 rows.append({"population": pop, "scope": scope, "predictor": col,
                              "n": int(len(s)), "n_held": int(y.sum()),
                              "n_missing": int((~ok).sum()), "auc": _num(a),
                              "ci": [_num(lo), _num(hi)],
                              "spearman": _num(spearman(s, rate)),
+                             "constant": bool(len(s) > 0 and np.ptp(s) == 0),
                              "note": _auc_note(a, s, y, col, int((~ok).sum()))})
     return rows
 
@@ -402,40 +446,99 @@ def best_predictor(g, rows: list[dict], pop: str, scope: str) -> dict:
     return out
 
 
-def strategy_rows(g, tm) -> list[dict]:
+def eps_column(g) -> str | None:
+    """The ε the strategy comparison uses: ε_L1 (8-edge), else the first ε present."""
+    for c in ("eps_l1", "eps_l1_exact", "eps_linf", "eps_robust"):
+        if c in g and len(g) and np.isfinite(_as_float(g[c])).any():
+            return c
+    return None
+
+
+def normalised_eps(g, col: str) -> np.ndarray:
+    """ε / the median ε of the object's force-closure grasps (all strategies), so objects
+    of different sizes and ε scales can be pooled; NaN where the object has no FC grasp."""
+    e = _as_float(g[col]).to_numpy()
+    out = np.full(len(g), np.nan)
+    obj = g["object"].astype(str).to_numpy() if "object" in g else np.full(len(g), "")
+    fc = g["force_closure"].to_numpy(bool)
+    for o in dict.fromkeys(obj):
+        m = obj == o
+        ref = e[m & fc & np.isfinite(e)]
+        med = float(np.median(ref)) if len(ref) else math.nan
+        if math.isfinite(med) and med > 0:
+            out[m] = e[m] / med
+    return out
+
+
+def strategy_rows(g, tm, max_grasps: int | None = None) -> list[dict]:
     """Per strategy: planning yield and speed, contact spread, ε and hold (both
     populations).
 
     ``found``: grasps the planner returned (timings.csv); ``fc_ratio``: fraction of the
     scored grasps (a uniform random subset of those found, planner.keep_grasps) that are
     force closure; ``fc_per_s`` = found x fc_ratio / planning wall time (timings.csv
-    ``plan_s``, summed over tasks). ``distinct_contacts``: distinct surface samples
-    (task, sample index s0..s3; or task, contact point where the index is missing) used
-    by the scored grasps.
+    ``plan_s``, summed over tasks). ``found`` is capped at ``max_grasps`` (the planner
+    keeps a uniform subset of what its budget found, and timings.csv does not record the
+    uncapped count), so where a task hit the cap (``tasks_capped``) the rate is a lower
+    bound (``rate_kind``); ``fc_per_s_uncapped`` is the exact rate over the tasks below
+    the cap. ``fc_per_s_ci``: 95 % bootstrap CI, tasks resampled.
+    ``distinct_contacts``: distinct surface samples (task, sample index s0..s3; or task,
+    contact point where the index is missing) used by the scored grasps. ``eps_norm_*``:
+    ε / the object's median FC ε (:func:`normalised_eps`), pooled over objects.
     """
     rows = []
     strategies = list(dict.fromkeys((list(tm["strategy"]) if len(tm) else [])
                                     + (list(g["strategy"]) if len(g) else [])))
+    ecol = eps_column(g)
+    enorm = normalised_eps(g, ecol) if ecol else np.full(len(g), np.nan)
     for s in strategies:
-        gs = g[g["strategy"] == s]
+        sel = (g["strategy"] == s).to_numpy() if len(g) else np.zeros(0, bool)
+        gs = g[sel]
         ts = tm[tm["strategy"] == s] if len(tm) else tm
-        plan_s = float(np.nansum(_as_float(ts["plan_s"]))) if "plan_s" in ts else 0.0
-        found = int(np.nansum(_as_float(ts["found"]))) if "found" in ts and len(ts) \
-            else int(len(gs))
+        plan = _as_float(ts["plan_s"]).to_numpy() if "plan_s" in ts else np.zeros(0)
+        plan_s = float(np.nansum(plan))
+        found_t = _as_float(ts["found"]).to_numpy() if "found" in ts and len(ts) \
+            else np.zeros(0)
+        found = int(np.nansum(found_t)) if len(found_t) else int(len(gs))
         fc_ratio = float(gs["force_closure"].mean()) if len(gs) else math.nan
         fc_found = found * fc_ratio
-        eps = _as_float(gs["eps_l1"]).to_numpy() if "eps_l1" in gs else np.zeros(0)
+        eps = _as_float(gs[ecol]).to_numpy() if ecol else np.zeros(0)
         eps = eps[np.isfinite(eps)]
+        en = enorm[sel]
+        en = en[np.isfinite(en)]
+        capped = (found_t >= max_grasps) if max_grasps and len(found_t) else \
+            np.zeros(len(found_t), bool)
+        rate_ci = [None, None]
+        uncapped = None
+        if len(plan) and math.isfinite(fc_ratio):
+            ok = np.isfinite(plan) & np.isfinite(found_t)
+            pf, ff = plan[ok], found_t[ok] * fc_ratio
+            if len(pf) >= 2 and pf.sum() > 0:
+                w = resample_counts(len(pf), _rng(f"fc-rate|{s}"))
+                with np.errstate(invalid="ignore", divide="ignore"):
+                    r = (w @ ff) / (w @ pf)
+                r = r[np.isfinite(r)]
+                if len(r):
+                    rate_ci = [_num(q) for q in np.quantile(r, [0.025, 0.975])]
+            keep = ~capped[ok]
+            if keep.any() and pf[keep].sum() > 0:
+                uncapped = _num(ff[keep].sum() / pf[keep].sum())
         row = {"strategy": s, "tasks": int(len(ts)), "found": found, "grasps": int(len(gs)),
                "plan_s": _num(plan_s),
                "candidates": int(np.nansum(_as_float(ts["candidates"])))
                if "candidates" in ts and len(ts) else None,
                "fc_ratio": _num(fc_ratio), "fc_found": _num(fc_found),
                "fc_per_s": _num(fc_found / plan_s) if plan_s > 0 else None,
-               "distinct_contacts": distinct_contacts(gs),
+               "fc_per_s_ci": rate_ci, "tasks_capped": int(capped.sum()),
+               "rate_kind": "exact" if max_grasps and not capped.any() else
+               ("lower bound" if capped.any() else "unknown cap"),
+               "fc_per_s_uncapped": uncapped,
+               "distinct_contacts": distinct_contacts(gs), "eps_column": ecol,
                "eps_l1_median": _num(np.median(eps)) if len(eps) else None,
                "eps_l1_q25": _num(np.quantile(eps, 0.25)) if len(eps) else None,
-               "eps_l1_q75": _num(np.quantile(eps, 0.75)) if len(eps) else None}
+               "eps_l1_q75": _num(np.quantile(eps, 0.75)) if len(eps) else None,
+               "eps_norm_median": _num(np.median(en)) if len(en) else None,
+               "eps_norm_ci": _median_ci(en, f"eps-norm|{s}")}
         e2e, st = population(gs, "end_to_end"), population(gs, "settled")
         row["grasps_shaken"], row["grasps_settled"] = int(len(e2e)), int(len(st))
         row["settled_ratio"] = _num(len(st) / len(e2e)) if len(e2e) else None
@@ -445,8 +548,193 @@ def strategy_rows(g, tm) -> list[dict]:
             row[f"hold_rate{sfx}"] = h["hold_rate"]
             row[f"hold_rate{sfx}_ci"] = h["hold_rate_ci"]
             row[f"held_all_ratio{sfx}"] = h["held_all_ratio"]
+            row[f"held_all_ratio{sfx}_ci"] = h["held_all_ratio_ci"]
         rows.append(row)
     return rows
+
+
+def _median_ci(x: np.ndarray, tag: str) -> list:
+    """95 % percentile bootstrap CI of the median of ``x`` ([None, None] below 2 values)."""
+    if len(x) < 2:
+        return [None, None]
+    idx = _rng(tag).integers(0, len(x), size=(BOOTSTRAP, len(x)))
+    m = np.median(x[idx], axis=1)
+    return [_num(q) for q in np.quantile(m, [0.025, 0.975])]
+
+
+def constant_predictors(rows: list[dict]) -> dict[str, list[str]]:
+    """{predictor: ["population|scope", ...]} where it takes one value on every grasp
+    (its AUC is 0.5 by ties there: no information, left out of the ranking)."""
+    out: dict[str, list[str]] = {}
+    for r in rows:
+        if r.get("constant") and r["n"]:
+            out.setdefault(r["predictor"], []).append(f"{r['population']}|{r['scope']}")
+    return out
+
+
+def identical_predictors(d, cols: list[str]) -> dict[str, str]:
+    """{predictor: an earlier predictor that ranks the grasps of ``d`` exactly as it does}
+    (same average ranks: the same ROC curve and AUC, e.g. FC (circular) = FC when no grasp
+    is FC with one cone model only)."""
+    from harness.experiment.stats import average_ranks
+    ranks = {}
+    out = {}
+    for c in cols:
+        x = _as_float(d[c]).to_numpy()
+        if not len(x) or not np.isfinite(x).all():
+            continue
+        r = average_ranks(x)
+        twin = next((k for k, v in ranks.items() if np.array_equal(v, r)), None)
+        if twin is not None:
+            out[c] = twin
+        else:
+            ranks[c] = r
+    return out
+
+
+def reliability(g, n_bins: int = 10) -> dict:
+    """Reliability diagram data of each probability-valued predictor present (P(FC)):
+    per population, equal-width bins with the mean predicted probability, the observed
+    held-in-all frequency (Wilson 95 % CI) and n (:func:`~harness.experiment.stats.
+    reliability_bins`)."""
+    from harness.experiment.stats import reliability_bins
+    out = {}
+    for c in PROBABILITY_PREDICTORS:
+        if c not in _predictors_present(g):
+            continue
+        out[c] = {}
+        for pop in POPULATIONS:
+            d = population(g, pop)
+            out[c][pop] = reliability_bins(_as_float(d[c]).to_numpy(),
+                                           d["held_all"].to_numpy(bool), n_bins)
+    return out
+
+
+def losses(g, tm, errors, settle_rows: list[dict]) -> dict:
+    """Where grasps were lost before any disturbance: failed tasks, tasks whose planner
+    found nothing, and never-disturbed grasp units per object and status (the
+    geometry check's ``geometry_mismatch`` among them)."""
+    failed, empty = [], []
+    err = {}
+    if errors is not None and len(errors) and "task_id" in errors:
+        err = dict(zip(errors["task_id"].astype(str),
+                       errors.get("error", [""] * len(errors)).astype(str), strict=True))
+    if len(tm) and "task_id" in tm:
+        for _, r in tm.iterrows():
+            tid = str(r["task_id"])
+            if str(r.get("status")) != "ok":
+                failed.append({"task_id": tid, "status": str(r.get("status")),
+                               "error": err.get(tid, "")})
+                continue
+            n = _num(r.get("grasps"))
+            if n is None and len(g) and "task_id" in g:
+                n = float((g["task_id"].astype(str) == tid).sum())
+            if n == 0:
+                empty.append({"task_id": tid, "found": _num(r.get("found")),
+                              "candidates": _num(r.get("candidates"))})
+    per_obj: dict[str, dict[str, int]] = {}
+    skip = {"object", "strategy", "controller", "finger", "profile", "grasps", "settled",
+            "not_disturbed", "settled_ratio"}
+    for r in settle_rows:
+        o = per_obj.setdefault(str(r.get("object")), {})
+        for k, v in r.items():
+            if k not in skip and isinstance(v, (int, float)) and v:
+                o[k] = o.get(k, 0) + int(v)
+    geometry = {o: v.get("geometry_mismatch", 0) for o, v in per_obj.items()}
+    return {"failed_tasks": failed, "empty_tasks": empty,
+            "not_disturbed_by_object": {o: v for o, v in per_obj.items() if v},
+            "geometry_mismatch_by_object": geometry}
+
+
+def _best_two(items: list[tuple[str, float | None, list]]):
+    """The two largest of (name, value, ci) with a value, largest first."""
+    have = sorted((t for t in items if t[1] is not None), key=lambda t: -t[1])
+    return have[:2]
+
+
+def _unpaired_diff_ci(a: np.ndarray, b: np.ndarray, stat, tag: str) -> list:
+    """95 % bootstrap CI of stat(a) − stat(b), a and b resampled independently (different
+    grasps or tasks), each as a (B, n) multiplicity matrix."""
+    if len(a) < 2 or len(b) < 2:
+        return [None, None]
+    rng = _rng(tag)
+    wa, wb = resample_counts(len(a), rng), resample_counts(len(b), rng)
+    d = stat(wa, a) - stat(wb, b)
+    d = d[np.isfinite(d)]
+    return [_num(q) for q in np.quantile(d, [0.025, 0.975])] if len(d) else [None, None]
+
+
+def _verdict(ci) -> str:
+    lo, hi = ci
+    if lo is None or hi is None:
+        return "undecided"
+    return "ahead" if lo > 0 or hi < 0 else "not distinguishable"
+
+
+def findings(g, nums: dict) -> dict:
+    """The report's answers, each with its evidence: the best predictor (and whether the
+    paired CI of its AUC difference to the next one excludes 0), the best strategy for
+    held-in-all, for normalised ε and for FC grasps per second of planning (with the
+    runner-up and the bootstrap CI of the difference), and where grasps were lost."""
+    out: dict = {"metric": {k: nums["best_predictor"][k] for k in
+                            ("end_to_end|fc_only", "settled|fc_only")}}
+    rows = nums["strategies"]
+    by = {r["strategy"]: r for r in rows}
+
+    def held(w, x):
+        return (w @ x) / w.sum(1)
+
+    def median_w(w, x):  # the median of each resample from its multiplicities
+        order = np.argsort(x)
+        c = np.cumsum(w[:, order], axis=1)
+        k = (c >= (c[:, -1:] / 2)).argmax(1)
+        return x[order][k]
+
+    shaken = population(g, "end_to_end")
+    hold = _best_two([(r["strategy"], r["held_all_ratio"], r["held_all_ratio_ci"])
+                      for r in rows])
+    out["hold"] = _strategy_answer(hold, lambda s: shaken[shaken["strategy"] == s][
+        "held_all"].to_numpy(float), held, "hold-diff")
+    ecol = eps_column(g)
+    if ecol:
+        en = normalised_eps(g, ecol)
+        eps = _best_two([(r["strategy"], r["eps_norm_median"], r["eps_norm_ci"])
+                         for r in rows])
+
+        def ev(s):
+            x = en[(g["strategy"] == s).to_numpy()]
+            return x[np.isfinite(x)]
+        out["eps"] = _strategy_answer(eps, ev, median_w, "eps-diff") | {"column": ecol}
+    rate = _best_two([(r["strategy"], r["fc_per_s"], r["fc_per_s_ci"]) for r in rows])
+    ans = {"best": rate[0][0], "value": rate[0][1], "ci": rate[0][2],
+           "rate_kind": by[rate[0][0]]["rate_kind"]} if rate else {}
+    if len(rate) == 2:
+        second = by[rate[1][0]]
+        ans |= {"runner_up": rate[1][0], "runner_up_value": rate[1][1],
+                "runner_up_ci": rate[1][2], "runner_up_kind": second["rate_kind"]}
+        lo_a, hi_b = rate[0][2][0], rate[1][2][1]
+        # the runner-up's rate is a lower bound when it hit the cap: its true rate may be
+        # higher, so the order is only decided when it is not
+        ans["verdict"] = ("undecided: the runner-up's rate is a lower bound (max_grasps)"
+                          if second["rate_kind"] != "exact" else
+                          "ahead" if lo_a is not None and hi_b is not None and lo_a > hi_b
+                          else "not distinguishable")
+    out["rate"] = ans
+    out["losses"] = nums["losses"]
+    return out
+
+
+def _strategy_answer(best2, values, stat, tag: str) -> dict:
+    if not best2:
+        return {}
+    ans = {"best": best2[0][0], "value": best2[0][1], "ci": best2[0][2]}
+    if len(best2) == 2:
+        a, b = best2[0][0], best2[1][0]
+        ci = _unpaired_diff_ci(values(a), values(b), stat, f"{tag}|{a}|{b}")
+        ans |= {"runner_up": b, "runner_up_value": best2[1][1],
+                "runner_up_ci": best2[1][2], "difference": _num(best2[0][1] - best2[1][1]),
+                "difference_ci": ci, "verdict": _verdict(ci)}
+    return ans
 
 
 def distinct_contacts(gs) -> int:

@@ -85,48 +85,97 @@ def best_view(points: np.ndarray, normals: np.ndarray, verts: np.ndarray,
     return best
 
 
+def _view_basis(view: tuple[float, float]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(right, up, eye) unit vectors of matplotlib's camera at (elevation, azimuth)."""
+    eye = _eye(*view)
+    e, a = np.radians(view[0]), np.radians(view[1])
+    right = np.array([-np.sin(a), np.cos(a), 0.0])
+    up = np.array([-np.sin(e) * np.cos(a), -np.sin(e) * np.sin(a), np.cos(e)])
+    return right, up, eye
+
+
+def _nice_length(size: float) -> float:
+    """A round scale-bar length (1, 2 or 5 × 10^k m) about a quarter of ``size``."""
+    target = 0.25 * size
+    k = math.floor(math.log10(target))
+    return max(m * 10.0 ** k for m in (1, 2, 5) if m * 10.0 ** k <= target)
+
+
+def _scale_text(length_m: float) -> str:
+    if length_m >= 1:
+        return f"{length_m:g} m"
+    if length_m >= 0.01:
+        return f"{length_m * 100:g} cm"
+    return f"{length_m * 1000:g} mm"
+
+
 def _draw_grasp(ax, verts, faces, p, n, mu: float, cone_edges_n: int, size: float,
-                view: tuple[float, float]) -> None:
-    """A shaded surface, the four contacts on it (filled: visible; hollow:
-    hidden from this view), outward normals as arrows and the friction cones on the finger
-    side."""
-    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+                view: tuple[float, float], centre: np.ndarray) -> None:
+    """The grasp in an orthographic 2-D projection (painter's algorithm: triangles drawn
+    far to near): the shaded surface, the four contacts on it (filled: visible; hollow:
+    hidden from this view), outward normals as arrows, the friction cones on the finger
+    side, and a scale bar in metres. Drawn in 2-D because mplot3d re-projects and
+    depth-sorts every artist on each draw: 2-D is ~10x faster for the same picture."""
+    from matplotlib.collections import LineCollection, PolyCollection
 
     from harness.analytic.friction import cone_edges
-    eye = _eye(*view)
+    right, up, eye = _view_basis(view)
+    basis = np.stack([right, up], axis=1)            # (3, 2): world -> screen
+
+    def proj(x):
+        return (np.asarray(x) - centre) @ basis
+
     tri = verts[faces]
     fn = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
     fn /= np.maximum(np.linalg.norm(fn, axis=1, keepdims=True), 1e-30)
     # a headlight a little above the camera; |n·l| lights faces of either winding
-    light = eye + np.array([0.0, 0.0, 0.6])
+    light = eye + 0.6 * up
     light /= np.linalg.norm(light)
     shade = 0.35 + 0.65 * np.abs(fn @ light)
+    depth = tri.mean(axis=1) @ eye                    # larger = nearer the camera
+    order = np.argsort(depth)
     base = np.array([0.62, 0.70, 0.80])
-    ax.add_collection3d(Poly3DCollection(tri, facecolors=base * shade[:, None],
-                                         edgecolors="none", alpha=0.8, zsort="average"))
+    ax.add_collection(PolyCollection(proj(tri[order]), facecolors=base * shade[order, None],
+                                     edgecolors="none", alpha=0.85))
     front = visible_contacts(p, n, verts, faces, eye)
     length = 0.22 * size
     edges = cone_edges(n, mu, cone_edges_n)  # (4, m, 3) inward edges, unit normal part
+    segs = []
     for k in range(4):
         for e in edges[k]:  # the cone on the finger's side of the surface
-            q = p[k] - 0.6 * length * e / np.linalg.norm(e)
-            ax.plot(*np.c_[p[k], q], color="tab:orange", lw=0.7, alpha=0.8)
-    ax.quiver(p[:, 0], p[:, 1], p[:, 2], n[:, 0], n[:, 1], n[:, 2], length=length,
-              normalize=True, color="navy", lw=1.6, arrow_length_ratio=0.25)
-    ax.scatter(*p[front].T, s=70, c="red", edgecolors="k", linewidths=1.0,
-               depthshade=False)
-    ax.scatter(*p[~front].T, s=70, facecolors="none", edgecolors="red", linewidths=1.6,
-               depthshade=False)
+            segs.append([p[k], p[k] - 0.6 * length * e / np.linalg.norm(e)])
+    if segs:
+        ax.add_collection(LineCollection([proj(sg) for sg in np.asarray(segs)],
+                                         colors="tab:orange", linewidths=0.7, alpha=0.8))
+    p2, tip = proj(p), proj(p + length * n)
+    d2 = tip - p2
+    ax.quiver(p2[:, 0], p2[:, 1], d2[:, 0], d2[:, 1], angles="xy", scale_units="xy",
+              scale=1, color="navy", width=0.008)
+    ax.scatter(*p2[front].T, s=55, c="red", edgecolors="k", linewidths=1.0, zorder=3)
+    ax.scatter(*p2[~front].T, s=55, facecolors="none", edgecolors="red", linewidths=1.6,
+               zorder=3)
+    lab = proj(p + 1.15 * length * n)
     for k in range(4):
-        q = p[k] + 1.12 * length * n[k]
-        ax.text(*q, str(k), fontsize=7, color="navy", ha="center", va="center")
+        ax.text(*lab[k], str(k), fontsize=7, color="navy", ha="center", va="center")
+    half = 0.5 * size * 1.25
+    ax.set_xlim(-half, half)
+    ax.set_ylim(-half, half)
+    ax.set_aspect("equal")
+    bar = _nice_length(size)
+    x0, y0 = -half + 0.06 * half, -half + 0.08 * half
+    ax.plot([x0, x0 + bar], [y0, y0], color="k", lw=2.5, solid_capstyle="butt")
+    ax.text(x0 + bar / 2, y0 + 0.04 * half, _scale_text(bar), ha="center", va="bottom",
+            fontsize=7)
+    ax.set_axis_off()
 
 
 def plot_grasp_pictures(g, object_sources: dict[str, str], path_for, scale: float = 1.0,
                         density: float = 500.0) -> dict[str, str]:
     """Per object: the best and the worst grasp of each strategy by
-    :func:`headline_metric`, drawn on a simplified, shaded surface. ``path_for(name)``
-    gives the PNG path of object ``name``; returns {object: file name} of those drawn."""
+    :func:`headline_metric`, drawn on a simplified, shaded surface in an orthographic
+    projection with a scale bar (strategies as columns, best / worst as the two rows, so
+    the picture stays about 1,000 x 500 px). ``path_for(name)`` gives the PNG path of
+    object ``name``; returns {object: file name} of those drawn."""
     from harness.geometry.objects import load_object
     if not len(g):
         return {}
@@ -148,44 +197,36 @@ def plot_grasp_pictures(g, object_sources: dict[str, str], path_for, scale: floa
         centre = obj.bounds.mean(axis=0)
         d_obj = g[g["object"].astype(str) == name]
         strategies = list(dict.fromkeys(d_obj["strategy"]))
-        plt, fig = _figure(figsize=(8.4, 4.2 * len(strategies)))
-        for r, s in enumerate(strategies):
+        ns = len(strategies)
+        plt, fig = _figure(figsize=(2.3 * ns, 5.6))
+        for c, s in enumerate(strategies):
             d = d_obj[d_obj["strategy"] == s]
             v = _as_float(d[metric]).fillna(-np.inf).to_numpy()
             order = np.lexsort((d["grasp_id"].to_numpy(), -v))
             picks = [("best", d.iloc[order[0]])]
             if len(d) > 1:
                 picks.append(("worst", d.iloc[order[-1]]))
-            for c, (which, row) in enumerate(picks):
-                ax = fig.add_subplot(len(strategies), 2, 2 * r + c + 1, projection="3d",
-                                     computed_zorder=False)
+            for r, (which, row) in enumerate(picks):
+                ax = fig.add_subplot(2, ns, r * ns + c + 1)
                 p = row[pcols].to_numpy(float).reshape(4, 3)
                 n = row[ncols].to_numpy(float).reshape(4, 3)
                 view = best_view(p, n, verts, faces)
-                # orthographic, so that the visibility test's rays are the view's
-                ax.view_init(elev=view[0], azim=view[1])
-                ax.set_proj_type("ortho")
                 mu = float(row["mu_metric"]) if "mu_metric" in row else float(row["mu"])
                 m = int(row["cone_edges"]) if "cone_edges" in row and \
                     math.isfinite(float(row["cone_edges"])) else 8
-                _draw_grasp(ax, verts, faces, p, n, mu, m, size, view)
-                half = 0.5 * size * 1.1
-                for set_lim, c0 in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), centre,
-                                       strict=True):
-                    set_lim(c0 - half, c0 + half)
-                ax.set_box_aspect((1, 1, 1), zoom=1.2)  # fill the panel (no axes drawn)
-                ax.set_axis_off()
-                ax.set_title(f"{s}: {which} of {len(d)} by {label}\n"
-                             f"ε = {_f(_num(row[metric]), '.3g')}, FC "
-                             f"{'yes' if bool(row['force_closure']) else 'no'}, "
-                             f"{_hold_text(row)}", fontsize=9)
+                _draw_grasp(ax, verts, faces, p, n, mu, m, size, view, centre)
+                ax.set_title(f"{s}: {which} of {len(d)}\n"
+                             f"ε {_f(_num(row[metric]), '.3g')}, FC "
+                             f"{'yes' if bool(row['force_closure']) else 'no'}\n"
+                             f"{_hold_text(row)}", fontsize=7)
         fig.suptitle(f"{name} ({len(faces)} of {obj.face_count} faces drawn): best and "
-                     f"worst grasp per strategy, ranked by {label} ({metric})\nred dots: contacts "
+                     f"worst grasp per strategy by {label} ({metric})\nred dots: contacts "
                      "(hollow: hidden from this view); arrows: outward normals; orange: "
-                     "friction cones", fontsize=9)
-        fig.tight_layout(rect=(0, 0, 1, 1 - 0.5 / (4.2 * len(strategies))))
+                     "friction cones; bar: scale", fontsize=8)
+        fig.subplots_adjust(left=0.01, right=0.99, bottom=0.01, top=0.80, wspace=0.05,
+                            hspace=0.35)
         path = Path(path_for(name))
-        _save(plt, fig, path, dpi=90)
+        _save(plt, fig, path, dpi=90, tight=False)
         out[name] = path.name
     return out
 
@@ -195,4 +236,4 @@ def _hold_text(row) -> str:
         return "not shaken"
     if not bool(row.get("settled", True)):
         return "never settled (not disturbed)"
-    return f"held {int(row['trials_held'])}/{int(row['trials_disturbed'])} disturbances"
+    return f"held {int(row['trials_held'])}/{int(row['trials_disturbed'])}"

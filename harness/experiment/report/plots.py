@@ -8,10 +8,8 @@ from pathlib import Path
 import numpy as np
 
 from harness.experiment.report.numbers import (
-    BINARY_PREDICTORS,
     METRIC_LABEL,
     POPULATIONS,
-    TRIALS_COLUMN,
     _as_float,
     _predictors_present,
     _rng,
@@ -31,35 +29,55 @@ def _figure(**kw):
     return plt, plt.figure(**kw)
 
 
-def _save(plt, fig, path: Path, dpi: int = 100) -> None:
+def _save(plt, fig, path: Path, dpi: int = 100, tight: bool = True) -> None:
+    """Write the figure as PNG (atomically); ``tight=False`` for a figure laid out by hand
+    (a tight bounding box draws the figure twice: half the time of a grasp picture)."""
     from harness.core.io import write_with
-    write_with(path, lambda p: fig.savefig(p, dpi=dpi, bbox_inches="tight", format="png"),
-               suffix=".tmp.png")
+    write_with(path, lambda p: fig.savefig(p, dpi=dpi, bbox_inches="tight" if tight else None,
+                                           format="png"), suffix=".tmp.png")
     plt.close(fig)
 
 
-def plot_hold_vs_eps(g, path: Path) -> bool:
-    """Binned hold rate vs ε_L1 per strategy, end to end and conditional on settling;
-    the legend sits outside the axes, off the points."""
+LINESTYLES = ("-", "--", "-.", ":", (0, (5, 1)), (0, (3, 1, 1, 1, 1, 1)))
+MARKERS = ("o", "s", "^", "D", "v", "P", "X", "*")
+
+
+def plot_hold_vs_eps(g, path: Path, col: str | None = None) -> bool:
+    """Fraction of grasps held in every disturbance (the AUCs' label) per ε quantile bin
+    and strategy, end to end and conditional on settling; axes fitted to the data; the
+    legend sits outside the axes, off the points."""
+    from harness.experiment.report.numbers import eps_column
+    col = col or eps_column(g)
+    if col is None:
+        return False
+    label = METRIC_LABEL.get(col, col)
     plt, fig = _figure(figsize=(10, 4))
     axes = [fig.add_subplot(1, 2, i + 1) for i in range(2)]
     drawn = False
     for ax, pop in zip(axes, POPULATIONS, strict=True):
         d = population(g, pop)
-        for s in dict.fromkeys(d["strategy"]) if len(d) else []:
+        ys = []
+        for i, s in enumerate(dict.fromkeys(d["strategy"]) if len(d) else []):
             ds = d[d["strategy"] == s]
-            bins = binned_hold_rate(_as_float(ds["eps_l1"]).fillna(0.0), ds["trials_held"],
-                                    ds[TRIALS_COLUMN[pop]], _rng(f"bin|{pop}|{s}"))
+            e = _as_float(ds[col]).to_numpy()
+            ok = np.isfinite(e)
+            y = ds["held_all"].to_numpy(float)[ok]
+            bins = binned_hold_rate(e[ok], y, np.ones(len(y)), _rng(f"bin|{pop}|{s}"))
             if not bins:
                 continue
-            x, r, lo, hi, _ = (np.array(v) for v in zip(*bins, strict=True))
-            ax.errorbar(x, r, yerr=[r - lo, hi - r], marker="o", capsize=3, label=s)
+            x, r, lo, hi, n = (np.array(v) for v in zip(*bins, strict=True))
+            ax.errorbar(x, r, yerr=[r - lo, hi - r], marker=MARKERS[i % len(MARKERS)],
+                        capsize=3, label=s)
+            ys += [lo.min(), hi.max()]
             drawn = True
-        ax.set_xlabel("ε_L1 (median of its quantile bin)")
-        ax.set_ylim(-0.05, 1.05)
-        ax.set_title(POPULATION_TITLE[pop], fontsize=9)
+        ax.set_xlabel(f"{label} (median of its quantile bin)")
+        if ys:
+            lo_, hi_ = min(ys), max(ys)
+            pad = max(0.05, 0.08 * (hi_ - lo_))
+            ax.set_ylim(max(-0.02, lo_ - pad), min(1.02, hi_ + pad))
+        ax.set_title(f"{POPULATION_TITLE[pop]}: {len(d)} grasps", fontsize=9)
         ax.grid(alpha=0.3)
-    axes[0].set_ylabel("hold rate (95 % cluster-bootstrap CI)")
+    axes[0].set_ylabel("held in every disturbance\n(fraction of grasps, 95 % bootstrap CI)")
     if drawn:
         h, lab = axes[0].get_legend_handles_labels()
         h2, lab2 = axes[1].get_legend_handles_labels()
@@ -68,90 +86,145 @@ def plot_hold_vs_eps(g, path: Path) -> bool:
                        bbox_to_anchor=(1.02, 1.0), borderaxespad=0)
     else:
         axes[0].text(0.5, 0.5, "no shaken grasps", ha="center", transform=axes[0].transAxes)
-    fig.suptitle("Simulated hold rate vs Ferrari–Canny ε_L1", y=1.04)
+    fig.suptitle(f"Held in every disturbance vs {label} (≤ 5 quantile bins per strategy)",
+                 y=1.04)
     _save(plt, fig, path)
     return True
 
 
+def roc_predictors(d, cols: list[str]) -> tuple[list[str], list[str], dict[str, str]]:
+    """(drawn, constant, identical) of an ROC panel: predictors with a defined AUC and more
+    than one value; those constant on ``d`` (skipped, listed in a note); and {predictor:
+    the drawn one whose ranking it repeats} (same curve, drawn with its own style)."""
+    from harness.experiment.report.numbers import identical_predictors
+    y = d["held_all"].to_numpy(bool)
+    drawn, const = [], []
+    for col in cols:
+        s = _as_float(d[col]).to_numpy()
+        ok = np.isfinite(s)
+        if ok.any() and np.ptp(s[ok]) == 0:
+            const.append(col)
+        elif math.isfinite(auc(s[ok], y[ok])):
+            drawn.append(col)
+    return drawn, const, identical_predictors(d, drawn)
+
+
 def plot_roc(g, path: Path) -> bool:
     """ROC of every predictor (label: held in every disturbance), pooled, both
-    populations."""
-    plt, fig = _figure(figsize=(10, 5))
+    populations; constant predictors are skipped (a note lists them), curves that repeat
+    another predictor's ranking get their own line style and offset markers and say so,
+    and the chance diagonal is always drawn."""
+    plt, fig = _figure(figsize=(11, 5.5))
     cols = _predictors_present(g)
     for i, pop in enumerate(POPULATIONS):
         ax = fig.add_subplot(1, 2, i + 1)
+        ax.plot([0, 1], [0, 1], color="0.5", ls=":", lw=1.0, label="chance (AUC 0.5)",
+                zorder=0)
         d = population(g, pop)
         y = d["held_all"].to_numpy(bool)
-        for col in cols:
+        drawn, const, same = roc_predictors(d, cols) if len(d) else ([], [], {})
+        for k, col in enumerate(drawn):
             s = _as_float(d[col]).to_numpy()
             ok = np.isfinite(s)
-            a = auc(s[ok], y[ok])
-            if not math.isfinite(a):
-                continue
             fpr, tpr = roc_curve(s[ok], y[ok])
-            ax.plot(fpr, tpr, label=f"{METRIC_LABEL.get(col, col)}: AUC {a:.3f}")
-        ax.plot([0, 1], [0, 1], "k:", lw=0.8)
+            lab = f"{METRIC_LABEL.get(col, col)}: AUC {auc(s[ok], y[ok]):.3f}"
+            if col in same:
+                lab += f" (identical to {METRIC_LABEL.get(same[col], same[col])})"
+            step = max(1, len(fpr) // 8)
+            ax.plot(fpr, tpr, ls=LINESTYLES[k % len(LINESTYLES)],
+                    marker=MARKERS[k % len(MARKERS)], markevery=(k % step, step),
+                    markersize=4, lw=1.3, label=lab)
+        ax.set_xlim(-0.01, 1.01)
+        ax.set_ylim(-0.01, 1.01)
         ax.set_xlabel("false positive rate")
         ax.set_ylabel("true positive rate")
         ax.set_aspect("equal")
         ax.set_title(f"{POPULATION_TITLE[pop]}: {len(d)} grasps, {int(y.sum())} held in "
                      "all", fontsize=9)
-        if ax.get_legend_handles_labels()[0]:
-            ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.15), fontsize=8, ncol=2)
-        else:
-            ax.text(0.5, 0.5, "AUC undefined (one class only)", ha="center",
-                    transform=ax.transAxes)
-    fig.suptitle("Predicting 'held in every disturbance' (pooled over strategies)", y=1.04)
+        if not drawn:
+            ax.text(0.5, 0.6, "no predictor with a defined AUC\n(one class only, or "
+                    "constant)", ha="center", transform=ax.transAxes, fontsize=8)
+        if const:
+            ax.text(0.98, 0.02, "constant, not drawn:\n" + ", ".join(
+                METRIC_LABEL.get(c, c) for c in const), ha="right", va="bottom",
+                transform=ax.transAxes, fontsize=7, color="0.3")
+        ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.15), fontsize=7, ncol=2)
+    fig.suptitle("Predicting 'held in every disturbance' (pooled over strategies)", y=1.02)
     _save(plt, fig, path)
     return True
 
 
-def plot_calibration_deciles(g, path: Path) -> bool:
-    """Calibration: hold rate per predictor decile among force-closure grasps, both
-    populations."""
-    cols = [c for c in _predictors_present(g) if c not in BINARY_PREDICTORS]
-    if not cols or not len(population(g, "end_to_end")):
+def plot_reliability(g, path: Path) -> bool:
+    """Reliability diagram of each probability-valued predictor (P(FC)): x = mean
+    predicted probability per equal-width bin, y = observed fraction held in every
+    disturbance with its Wilson 95 % interval, n per bin; the diagonal is perfect
+    calibration. Not drawn (False) when no such predictor was computed."""
+    from harness.experiment.report.numbers import reliability
+    rel = reliability(g)
+    if not rel or not len(population(g, "end_to_end")):
         return False
-    plt, fig = _figure(figsize=(10, 4))
+    plt, fig = _figure(figsize=(10, 4.5))
     for i, pop in enumerate(POPULATIONS):
         ax = fig.add_subplot(1, 2, i + 1)
-        d = population(g, pop)
-        d = d[d["force_closure"]]
-        for col in cols:
-            s = _as_float(d[col]).to_numpy()
-            ok = np.isfinite(s)
-            bins = binned_hold_rate(s[ok], d["trials_held"].to_numpy(float)[ok],
-                                    d[TRIALS_COLUMN[pop]].to_numpy(float)[ok],
-                                    _rng(f"calib|{pop}|{col}"), n_bins=10)
-            if bins:
-                ax.plot(np.arange(1, len(bins) + 1), [b[1] for b in bins], marker="o",
+        ax.plot([0, 1], [0, 1], color="0.5", ls=":", lw=1.0, label="perfectly calibrated")
+        for k, (col, per) in enumerate(rel.items()):
+            bins = per[pop]
+            if not bins:
+                continue
+            x = np.array([b["mean_predicted"] for b in bins])
+            r = np.array([b["observed"] for b in bins])
+            lo = np.array([b["ci"][0] for b in bins])
+            hi = np.array([b["ci"][1] for b in bins])
+            ax.errorbar(x, r, yerr=[r - lo, hi - r], marker=MARKERS[k], capsize=3,
                         label=METRIC_LABEL.get(col, col))
-        ax.set_xlabel("predictor quantile bin (1 = lowest; ≤ 10 bins, ties merged)")
-        ax.set_ylim(-0.05, 1.05)
+            for xb, yb, b in zip(x, r, bins, strict=True):
+                ax.annotate(f"n {b['n']}", (xb, yb), textcoords="offset points",
+                            xytext=(4, -10), fontsize=7)
+        ax.set_xlim(-0.02, 1.02)
+        ax.set_ylim(-0.02, 1.02)
+        ax.set_aspect("equal")
+        ax.set_xlabel("mean predicted probability in the bin (10 equal-width bins)")
         ax.grid(alpha=0.3)
-        ax.set_title(f"FC grasps, {POPULATION_TITLE[pop]}", fontsize=9)
-    fig.axes[0].set_ylabel("hold rate (held trials / trials)")
-    h, lab = fig.axes[0].get_legend_handles_labels()
-    if h:
-        fig.axes[1].legend(h, lab, loc="upper left", bbox_to_anchor=(1.02, 1.0),
-                           borderaxespad=0)
-    fig.suptitle("Calibration: hold rate vs predictor decile", y=1.04)
+        ax.set_title(POPULATION_TITLE[pop], fontsize=9)
+    fig.axes[0].set_ylabel("observed: held in every disturbance\n(Wilson 95 % CI)")
+    fig.axes[1].legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0)
+    fig.suptitle("Reliability diagram: observed hold vs predicted probability", y=1.02)
     _save(plt, fig, path)
     return True
+
+
+# its name before it became a reliability diagram (harness.experiment.report re-exports it)
+plot_calibration_deciles = plot_reliability
 
 
 def plot_eps_by_strategy(g, path: Path) -> bool:
-    plt, fig = _figure(figsize=(6, 4))
-    ax = fig.add_subplot(111)
-    strategies = list(dict.fromkeys(g["strategy"])) if len(g) else []
-    data = [_as_float(g.loc[g["strategy"] == s, "eps_l1"]).dropna().to_numpy()
-            for s in strategies]
-    if data:
-        ax.boxplot(data, tick_labels=strategies)
-    else:
-        ax.text(0.5, 0.5, "no grasps", ha="center", transform=ax.transAxes)
-    ax.set_ylabel("ε_L1")
-    ax.set_title("ε_L1 distribution per strategy")
+    """ε per strategy, one panel per object (objects have different ε scales, so they are
+    not pooled); n under each box."""
+    from harness.experiment.report.numbers import eps_column
+    col = eps_column(g)
+    if col is None or not len(g):
+        return False
+    label = METRIC_LABEL.get(col, col)
+    objects = list(dict.fromkeys(g["object"].astype(str)))
+    strategies = list(dict.fromkeys(g["strategy"]))
+    ncol = min(4, len(objects))
+    nrow = math.ceil(len(objects) / ncol)
+    plt, fig = _figure(figsize=(3.2 * ncol, 3.2 * nrow))
+    for i, o in enumerate(objects):
+        ax = fig.add_subplot(nrow, ncol, i + 1)
+        d = g[g["object"].astype(str) == o]
+        data = [_as_float(d.loc[d["strategy"] == s, col]).dropna().to_numpy()
+                for s in strategies]
+        keep = [k for k, x in enumerate(data) if len(x)]
+        if keep:
+            ax.boxplot([data[k] for k in keep],
+                       tick_labels=[f"{strategies[k]}\nn {len(data[k])}" for k in keep])
+        ax.tick_params(axis="x", labelsize=7, rotation=45)
+        ax.set_title(o, fontsize=9)
+        if i % ncol == 0:
+            ax.set_ylabel(label)
+    fig.suptitle(f"{label} per strategy, one panel per object (scales differ)", y=1.02)
+    fig.tight_layout()
     _save(plt, fig, path)
     return True
 
