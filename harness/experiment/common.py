@@ -264,7 +264,9 @@ def run_common(objects: Sequence, plan, search: CommonConfig,
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
     if sets is None:
-        sets, _, plan_times = feasible_sets(objects, plan, task, progress)
+        planned = feasible_sets(objects, plan, task, progress)
+        sets, plan_times = planned[0], planned[2]
+        del planned  # the GraspSets' indices and concurrent points are not needed
         timings.update({f"plan_{k}_s": v for k, v in plan_times.items()})
     timings["plan_s"] = time.perf_counter() - t0
     cone_edges = int(plan.cone_edges)

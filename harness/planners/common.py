@@ -204,8 +204,13 @@ def canonical_order(points, normals) -> np.ndarray:
     points = np.asarray(points, float).reshape(-1, 4, 3)
     normals = np.asarray(normals, float).reshape(-1, 4, 3)
     orders = _oriented_orders(points)  # (G, 12, 4)
+    return _canonical_choice(points, normals, orders, *_order_keys(points, orders))
+
+
+def _canonical_choice(points, normals, orders, area, ratio) -> np.ndarray:
+    """(G, 4): the canonical one of each grasp's oriented ``orders`` (G, 12, 4), given their
+    face areas and edge ratios (:func:`_order_keys`)."""
     gsz = len(points)
-    area, ratio = _order_keys(points, orders)
     amax = area.max(axis=1, keepdims=True)
     scale_a = np.maximum(amax, 1e-300)
     # Candidates: the largest face (up to ties), its longest edge (up to ties).
@@ -244,6 +249,13 @@ def grasp_features(points, normals) -> tuple[np.ndarray, np.ndarray]:
     return _features_in_order(points, normals, order), order
 
 
+def _near_tie_keep(area: np.ndarray, ratio: np.ndarray, distance_tol: float) -> np.ndarray:
+    """(G, 12) bool: the oriented orders :func:`near_tie_orders` keeps."""
+    r = (1.0 - distance_tol) / (1.0 + distance_tol)
+    return (area >= (r * r) * area.max(axis=1, keepdims=True) * (1 - 1e-9)) & \
+        (ratio >= r * (1 - 1e-9))
+
+
 def near_tie_orders(points, distance_tol: float) -> tuple[np.ndarray, np.ndarray]:
     """Every oriented order of each grasp that a matching grasp could have as canonical.
 
@@ -254,12 +266,78 @@ def near_tie_orders(points, distance_tol: float) -> tuple[np.ndarray, np.ndarray
     """
     points = np.asarray(points, float).reshape(-1, 4, 3)
     orders = _oriented_orders(points)
-    area, ratio = _order_keys(points, orders)
-    r = (1.0 - distance_tol) / (1.0 + distance_tol)
-    keep = (area >= (r * r) * area.max(axis=1, keepdims=True) * (1 - 1e-9)) & \
-        (ratio >= r * (1 - 1e-9))
-    rows, k = np.nonzero(keep)
+    rows, k = np.nonzero(_near_tie_keep(*_order_keys(points, orders), distance_tol))
     return rows, orders[rows, k]
+
+
+# An order of four contacts as one small integer (base 4), and for each order the column
+# of the canonical features that each of its features is: the features of a grasp taken
+# in order q of its canonically ordered contacts are its canonical features gathered at
+# _GATHER[_order_code(q)]. Exact: distance (i, j) in order q is the length of the edge
+# (q_i, q_j), computed from the same two points (a reversed difference has the same
+# squares), and angle (i, j) is contact q_i's normal against the edge to q_j, computed
+# from the same operands.
+_DIRECTED = [(i, j) for i in range(4) for j in range(4) if j != i]  # _features_in_order's
+_CODE_WEIGHTS = np.array([64, 16, 4, 1], dtype=np.int64)
+_GATHER = np.zeros((256, FEATURE_DIM), dtype=np.intp)
+for _o in _ALL:
+    _code = int(_o @ _CODE_WEIGHTS)
+    for _k, (_i, _j) in enumerate(EDGES):
+        _GATHER[_code, _k] = _EDGE_ID[_o[_i], _o[_j]]
+    for _k, (_i, _j) in enumerate(_DIRECTED):
+        _GATHER[_code, 6 + _k] = 6 + _DIRECTED.index((int(_o[_i]), int(_o[_j])))
+
+
+def _order_code(orders: np.ndarray) -> np.ndarray:
+    """(...,) uint8 code of each order (..., 4) (an index into _GATHER)."""
+    return (np.asarray(orders, np.int64) @ _CODE_WEIGHTS).astype(np.uint8)
+
+
+FEATURE_BLOCK = 1 << 15  # grasps per block of the feature pass (bounds its temporaries)
+
+
+def _blocks(n: int) -> list[tuple[int, int]]:
+    """Row ranges of about FEATURE_BLOCK grasps, none under half of it (every step of the
+    feature pass is per grasp, so blocks give the same bits as one batch; the even split
+    avoids single-grasp blocks, whose reductions NumPy may loop over differently)."""
+    k = max(1, -(-n // FEATURE_BLOCK))
+    edges = np.linspace(0, n, k + 1).round().astype(np.int64)
+    return [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:], strict=True) if b > a]
+
+
+def feature_pass(points, normals, distance_tol: float
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Canonical features, canonical orders and near-tie orders of G grasps, in blocks.
+
+    The same values as :func:`grasp_features` and :func:`near_tie_orders` (bit for bit),
+    at a bounded working memory (the per-order temporaries of one block, not of all G
+    grasps) and with each grasp's face areas and edges computed once for both. Returns
+    (features (G, 18), orders (G, 4) int8, near-tie rows (K,) int32, near-tie orders (K,)
+    uint8 codes relative to the canonical order: see :meth:`QuerySide.features`).
+    """
+    points = np.asarray(points, float).reshape(-1, 4, 3)
+    normals = np.asarray(normals, float).reshape(len(points), 4, 3)
+    g = len(points)
+    feats = np.empty((g, FEATURE_DIM))
+    canon = np.empty((g, 4), np.int8)
+    rows, codes = [], []
+    for lo, hi in _blocks(g):
+        p, n = points[lo:hi], normals[lo:hi]
+        orders = _oriented_orders(p)
+        area, ratio = _order_keys(p, orders)
+        c = _canonical_choice(p, n, orders, area, ratio)
+        feats[lo:hi] = _features_in_order(p, n, c)
+        canon[lo:hi] = c
+        r, k = np.nonzero(_near_tie_keep(area, ratio, distance_tol))
+        inv = np.empty_like(c)
+        np.put_along_axis(inv, c, np.arange(4)[None], axis=1)
+        rel = np.take_along_axis(inv[r], orders[r, k], axis=1)  # positions in canonical
+        rows.append((r + lo).astype(np.int32))
+        codes.append(_order_code(rel))
+        del orders, area, ratio, inv, rel
+    if not rows:  # no grasps
+        return feats, canon, np.zeros(0, np.int32), np.zeros(0, np.uint8)
+    return feats, canon, np.concatenate(rows), np.concatenate(codes)
 
 
 def feature_scale(config: CommonConfig) -> np.ndarray:
@@ -315,19 +393,69 @@ class FeasibleSet:
         return len(self.points)
 
 
-def query_side(query: FeasibleSet, config: CommonConfig,
-               rows: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, object]:
-    """The query side of a join, built once per object and reused against every other.
+JOIN_BLOCK = 1 << 20  # join candidates given the exact test at a time (bounds its gathers)
 
-    Returns (grasp row (K,), features (K, 18) in each near-tie order (:func:`near_tie_orders`),
-    a cKDTree over the first ``JOIN_DIMS`` scaled features).
+
+@dataclass(frozen=True, eq=False)
+class QuerySide:
+    """The query side of a join: every grasp of one set in each of its near-tie orders
+    (:func:`near_tie_orders`), built once per object and reused against every other.
+
+    rows: (K,) int32, the grasp row of each entry; codes: (K,) uint8, its order relative
+    to the grasp's canonical order (an index into ``_GATHER``); feats: (G, 18) the set's
+    canonical features (shared, not copied); tree: a cKDTree over the entries' first
+    ``JOIN_DIMS`` scaled features (None when there are no entries).
+
+    The entries' features are gathered from the canonical ones when needed
+    (:meth:`features`: the same bits as computing them in that order), so a set of
+    300,000 grasps does not hold its ~760,000 entries' 18 features (110 MB) all the time.
     """
-    from scipy.spatial import cKDTree
-    sel = np.arange(len(query)) if rows is None else np.asarray(rows, np.int64)
-    qr, qo = near_tie_orders(query.points[sel], config.distance_tol)
-    fq = _features_in_order(query.points[sel][qr], query.normals[sel][qr], qo)
-    tree = cKDTree(fq[:, :JOIN_DIMS] / feature_scale(config)[:JOIN_DIMS]) if len(fq) else None
-    return sel[qr], fq, tree
+
+    rows: np.ndarray
+    codes: np.ndarray
+    feats: np.ndarray
+    tree: object
+
+    @classmethod
+    def build(cls, rows: np.ndarray, codes: np.ndarray, feats: np.ndarray,
+              config: CommonConfig) -> QuerySide:
+        from scipy.spatial import cKDTree
+        rows, codes = np.asarray(rows, np.int32), np.asarray(codes, np.uint8)
+        if len(rows) == 0:
+            return cls(rows, codes, feats, None)
+        data = np.empty((len(rows), JOIN_DIMS))
+        scale = feature_scale(config)[:JOIN_DIMS]
+        cols = _GATHER[:, :JOIN_DIMS]
+        for lo in range(0, len(rows), JOIN_BLOCK):
+            hi = lo + JOIN_BLOCK
+            data[lo:hi] = feats[rows[lo:hi, None], cols[codes[lo:hi]]] / scale
+        return cls(rows, codes, feats, cKDTree(data))
+
+    def __len__(self) -> int:
+        return len(self.rows)
+
+    def features(self, entries: np.ndarray | None = None, dims: int = FEATURE_DIM
+                 ) -> np.ndarray:
+        """(len(entries), dims) features of these entries (default all) in their orders."""
+        sel = slice(None) if entries is None else np.asarray(entries)
+        return self.feats[self.rows[sel, None], _GATHER[:, :dims][self.codes[sel]]]
+
+    def restrict(self, rows: np.ndarray, config: CommonConfig) -> QuerySide:
+        """The entries of these grasp rows only (the same entries, in the same order, as
+        building the side of those grasps alone), with a tree of their own."""
+        keep = np.isin(self.rows, np.asarray(rows, np.int64))
+        return QuerySide.build(self.rows[keep], self.codes[keep], self.feats, config)
+
+
+def query_side(query: FeasibleSet, config: CommonConfig,
+               rows: np.ndarray | None = None) -> QuerySide:
+    """The query side of a join (:class:`QuerySide`) of ``query``'s grasps (only ``rows``
+    when given)."""
+    feats, _, qr, qc = feature_pass(query.points, query.normals, config.distance_tol)
+    if rows is not None:
+        keep = np.isin(qr, np.asarray(rows, np.int64))
+        qr, qc = qr[keep], qc[keep]
+    return QuerySide.build(qr, qc, feats, config)
 
 
 def join_tree(feats: np.ndarray, config: CommonConfig):
@@ -341,7 +469,7 @@ def join_tree(feats: np.ndarray, config: CommonConfig):
 
 def join_sets(query: FeasibleSet, tree_feats: np.ndarray, tree, config: CommonConfig,
               query_feats: np.ndarray | None = None, rows: np.ndarray | None = None,
-              side: tuple | None = None) -> tuple[np.ndarray, np.ndarray]:
+              side: QuerySide | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Pairs (a, b): grasp a of ``query`` and tree grasp b within the tolerances of a.
 
     tree_feats: (B, 18) canonical features of the other set; tree: a cKDTree over the
@@ -352,32 +480,38 @@ def join_sets(query: FeasibleSet, tree_feats: np.ndarray, tree, config: CommonCo
 
     Candidates come from a dual-tree range search (``sparse_distance_matrix``, Chebyshev
     radius 1: the tolerance box) over the six log-distances only, then the exact test on
-    all 18 features (:func:`within_tolerance`). A k-d tree prunes poorly in 18
-    dimensions: on 10^5 x 10^5 planned grasps (cylinder -> capsule) per-point queries in
-    18-D took 19.4 s, the dual-tree search 8.0 s in 18-D and 3.5 s in 6-D, with the same
-    pairs (benchmarks/common.py measures it again).
+    all 18 features (:func:`within_tolerance`, JOIN_BLOCK candidates at a time). A k-d
+    tree prunes poorly in 18 dimensions: on 10^5 x 10^5 planned grasps (cylinder ->
+    capsule) per-point queries in 18-D took 19.4 s, the dual-tree search 8.0 s in 18-D and
+    3.5 s in 6-D, with the same pairs (benchmarks/common.py measures it again).
     """
     empty = np.zeros(0, np.int64), np.zeros(0, np.int64)
     if len(tree_feats) == 0:
         return empty
     scale = feature_scale(config)
-    qsel, fq, qtree = side if side is not None else query_side(query, config, rows)
-    if len(fq) == 0:
+    side = side if side is not None else query_side(query, config, rows)
+    if len(side) == 0:
         return empty
     if tree is None:
         tree = join_tree(tree_feats, config)
     dims = int(tree.m)
+    qtree = side.tree
     if qtree is None or int(qtree.m) != dims:
         from scipy.spatial import cKDTree
-        qtree = cKDTree(fq[:, :dims] / scale[:dims])
+        qtree = cKDTree(side.features(dims=dims) / scale[:dims])
     m = qtree.sparse_distance_matrix(tree, 1.0 + 1e-9, p=np.inf, output_type="ndarray")
     if len(m) == 0:
         return empty
-    qi, bi = m["i"].astype(np.int64), m["j"].astype(np.int64)
-    ok = within_tolerance(fq[qi], tree_feats[bi], config)
+    qi, bi = m["i"].astype(np.intp), m["j"].astype(np.intp)  # copies: m can go
+    del m
+    ok = np.empty(len(qi), bool)
+    for lo in range(0, len(qi), JOIN_BLOCK):
+        hi = lo + JOIN_BLOCK
+        ok[lo:hi] = within_tolerance(side.features(qi[lo:hi]), tree_feats[bi[lo:hi]], config)
     if not ok.any():
         return empty
-    pair = np.unique(np.stack([qsel[qi[ok]], bi[ok]], axis=1), axis=0)
+    pair = np.unique(np.stack([side.rows[qi[ok]].astype(np.int64),
+                               bi[ok].astype(np.int64)], axis=1), axis=0)
     return pair[:, 0], pair[:, 1]
 
 
@@ -485,11 +619,13 @@ def find_common(sets: Sequence[FeasibleSet], config: CommonConfig,
 
     feats, orders, trees, sides = [], [], [], []
     for s in sets:
-        f, o = grasp_features(s.points, s.normals)
+        # in blocks, each grasp's areas and edges once; the near-tie orders once per object
+        f, o, qr, qc = feature_pass(s.points, s.normals, config.distance_tol)
         feats.append(f)
         orders.append(o)
         trees.append(join_tree(f, config))
-        sides.append(query_side(s, config))  # near-tie orders: once per object
+        sides.append(QuerySide.build(qr, qc, f, config))
+        del qr, qc
     t_feat = time.perf_counter() - t0
 
     # Common first: each anchor object's grasps are joined with the other objects one
@@ -511,7 +647,8 @@ def find_common(sets: Sequence[FeasibleSet], config: CommonConfig,
                 rows = np.zeros(0, np.int64)
                 break
             ia, ib = join_sets(sets[a], feats[b], trees[b], config,
-                               side=sides[a] if rows is None else None, rows=rows)
+                               side=sides[a] if rows is None else
+                               sides[a].restrict(rows, config))
             if rows is None:
                 matches[(a, b)] = (ia, ib)
                 n_pairs += len(ia)
