@@ -18,12 +18,15 @@ from harness.planners.common import (
     CommonConfig,
     FeasibleSet,
     NoCommonGraspError,
+    QuerySide,
     _features_in_order,
     _oriented_orders,
+    feature_pass,
     feature_scale,
     find_common,
     grasp_features,
     join_sets,
+    near_tie_orders,
     within_tolerance,
 )
 
@@ -147,6 +150,33 @@ def test_join_is_complete_against_brute_force_over_contact_orders(rng):
     np.testing.assert_array_equal(found, truth)
     # Canonical order alone would miss some of them (the near-tie orders matter).
     assert (truth & ~within_tolerance(fa, fb, cfg)).any()
+
+
+def test_blocked_feature_pass_and_gathered_orders_are_the_batch_values_bit_for_bit(
+        rng, monkeypatch):
+    # The search computes features in blocks and keeps near-tie orders as codes into the
+    # canonical features; the join's decisions are exact comparisons, so these must be the
+    # very bits of the one-batch computation (identical tables before and after).
+    import harness.planners.common as pc
+    cfg = CommonConfig(mu=MU)
+    p, n = _ellipsoid_grasps(rng, 1003)
+    pr, nr = _plate_grasps(rng, 200)  # near-tied faces: several near-tie orders each
+    p, n = np.concatenate([p, pr]), np.concatenate([n, nr])
+    f, o = grasp_features(p, n)
+    qr, qo = near_tie_orders(p, cfg.distance_tol)
+    fq = _features_in_order(p[qr], n[qr], qo)
+    monkeypatch.setattr(pc, "FEATURE_BLOCK", 64)  # 19 blocks of 63 or 64 grasps
+    fb, ob, rows, codes = feature_pass(p, n, cfg.distance_tol)
+    assert fb.tobytes() == f.tobytes()
+    np.testing.assert_array_equal(ob, o)
+    np.testing.assert_array_equal(rows, qr)
+    side = QuerySide.build(rows, codes, fb, cfg)
+    assert side.features().tobytes() == fq.tobytes()
+    assert side.tree.data.tobytes() == (fq[:, :6] / feature_scale(cfg)[:6]).tobytes()
+    some = np.unique(qr[::3])
+    sub = side.restrict(some, cfg)
+    keep = np.isin(qr, some)
+    assert sub.features().tobytes() == fq[keep].tobytes()
 
 
 # ---------------------------------------------------------------------------------------
