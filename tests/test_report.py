@@ -572,3 +572,106 @@ def test_break_predictors_rank_the_metrics_by_spearman_with_the_weakest_break(tm
     idx = rng.integers(0, 30, size=(5, 30))
     assert_arrays_close(_resampled_spearman(x, y, idx),
                         [spearmanr(x[i], y[i]).statistic for i in idx], rtol=1e-12)
+
+
+# ---------------------------------------------------------------------------------------
+# Findings, reliability diagram, constant predictors, metric sets
+# ---------------------------------------------------------------------------------------
+def test_findings_name_a_metric_and_strategies_of_the_data(tmp_path, rng):
+    df, _ = _synthetic(tmp_path, rng, n=120, unsettled=0.1)
+    nums = write_report(tmp_path)
+    f = nums["findings"]
+    m = f["metric"]["end_to_end|fc_only"]
+    assert m["best"] in ("eps_l1", "eps_linf", "eps_robust")
+    assert m["best"] in df.columns and m["runner_up"] in df.columns
+    lo, hi = m["difference_ci"]
+    assert lo <= m["difference"] <= hi and m["decided"] == (lo > 0 or hi < 0)
+    strategies = set(df["strategy"])
+    for k in ("hold", "eps", "rate"):
+        assert f[k]["best"] in strategies and f[k]["runner_up"] in strategies, k
+    # held-in-all per strategy recomputed
+    best = df[df["strategy"] == f["hold"]["best"]]
+    assert_arrays_close(f["hold"]["value"], best["held_all"].mean())
+    lo, hi = f["hold"]["difference_ci"]
+    assert f["hold"]["verdict"] == ("ahead" if lo > 0 or hi < 0 else "not distinguishable")
+    md = (tmp_path / "report.md").read_text()
+    head = md.split("## Sweep")[0]
+    assert "## Findings" in head and f"`{m['best']}`" in head
+    assert f["hold"]["best"] in head and "Lost before the disturbance" in head
+    # the metric answer is given once (not once per population x scope)
+    assert md.count("predicts held-in-all best") == 1
+    _strict_json(tmp_path / "report.json")
+
+
+def test_fc_rate_is_a_lower_bound_where_the_cap_was_hit(tmp_path, rng):
+    df, _ = _synthetic(tmp_path, rng, n=40)
+    (tmp_path / "config.toml").write_text((tmp_path / "config.toml").read_text()
+                                          .replace("max_iterations = 3",
+                                                   "max_iterations = 3\nmax_grasps = 100"))
+    tm = pd.read_csv(tmp_path / "timings.csv")
+    tm["found"] = [100, 40]  # uniform at the cap, random4sp below it
+    tm.to_csv(tmp_path / "timings.csv", index=False)
+    nums = write_report(tmp_path)
+    by = {r["strategy"]: r for r in nums["strategies"]}
+    assert by["uniform"]["rate_kind"] == "lower bound" and by["uniform"]["tasks_capped"] == 1
+    assert by["random4sp"]["rate_kind"] == "exact"
+    fc = df[df["strategy"] == "random4sp"]["force_closure"].mean()
+    assert_arrays_close(by["random4sp"]["fc_per_s_uncapped"], 40 * fc / 0.2)
+    assert by["uniform"]["fc_per_s_uncapped"] is None
+    md = (tmp_path / "report.md").read_text()
+    assert "uniform ≥ " in md and "lower bound" in md
+
+
+def test_reliability_bins_are_mean_predicted_probabilities(rng):
+    from harness.experiment.stats import reliability_bins, wilson_interval
+    p = np.r_[np.ones(60), rng.uniform(0, 1, 140)]  # P(FC) = 1 for many grasps
+    y = rng.random(200) < p
+    bins = reliability_bins(p, y, n_bins=10)
+    assert sum(b["n"] for b in bins) == 200
+    for b in bins:
+        lo, hi = b["bin"]
+        assert 0 <= lo <= b["mean_predicted"] <= hi <= 1
+        assert b["ci"][0] <= b["observed"] <= b["ci"][1]
+        assert np.isfinite([b["mean_predicted"], b["observed"], *b["ci"]]).all()
+    last = bins[-1]
+    assert last["bin"] == [0.9, 1.0] and last["n"] >= 60 and last["mean_predicted"] > 0.95
+    # Wilson: inside [0, 1], holds p at the extremes, NaN with no trials
+    assert wilson_interval(0, 10)[0] == 0.0 and wilson_interval(10, 10)[1] == 1.0
+    assert all(math.isnan(v) for v in wilson_interval(0, 0))
+
+
+def test_reliability_diagram_and_constant_predictors_in_the_report(tmp_path, rng):
+    df, _ = _synthetic(tmp_path, rng, n=80, unsettled=0.0)
+    df["p_fc"] = np.where(df["force_closure"], np.clip(df["eps_l1"] * 15, 0, 1), 0.0)
+    df["fc_exact"] = df["force_closure"]  # identical ranking to force_closure
+    df.to_csv(tmp_path / "grasps.csv", index=False)
+    nums = write_report(tmp_path)
+    assert "calibration.png" in nums["plots"]
+    for pop in ("end_to_end", "settled"):
+        bins = nums["reliability"]["p_fc"][pop]
+        assert bins and all(0 <= b["mean_predicted"] <= 1 for b in bins)
+        d = df if pop == "end_to_end" else df[df["settled"]]
+        assert sum(b["n"] for b in bins) == len(d)
+    # force closure is constant among FC grasps: listed once as such
+    assert "end_to_end|fc_only" in nums["constant_predictors"]["force_closure"]
+    assert nums["identical_predictors"].get("fc_exact") == "force_closure"
+    md = (tmp_path / "report.md").read_text()
+    assert md.count("Constant predictors") == 1 and "AUC 0.5 by ties" in md
+    assert md.count("constant predictor (") == 0  # no per-cell footnotes
+
+
+def test_metric_set_without_linf_exact_robust_gives_a_complete_report(tmp_path, rng):
+    """[metrics] metrics = ["l1", "volume"]: the report adapts and says what is missing."""
+    df, _ = _synthetic(tmp_path, rng, n=60)
+    df["volume"] = df["eps_l1"] ** 2 + 1e-4 * rng.random(len(df))
+    df = df.drop(columns=["eps_linf", "eps_robust"])
+    df.to_csv(tmp_path / "grasps.csv", index=False)
+    nums = write_report(tmp_path)
+    assert set(nums["predictors_used"]) == {"force_closure", "eps_l1", "volume"}
+    assert {"eps_linf", "eps_robust", "eps_l1_exact", "fc_exact", "p_fc"} <= \
+        set(nums["predictors_not_computed"])
+    assert {"hold_vs_eps.png", "roc.png", "eps_by_strategy.png"} <= set(nums["plots"])
+    md = (tmp_path / "report.md").read_text()
+    assert "**Not computed**" in md and "robust ε_L1 (`eps_robust`)" in md
+    assert "| ε_Linf |" not in md and "| GWS volume |" in md
+    _strict_json(tmp_path / "report.json")

@@ -85,8 +85,9 @@ def verify_folder(out_dir: str | Path) -> list[str]:
     rec = read_record(out_dir)
     markers = _markers(out_dir)
     state = rec.get("state") if rec else None
-    if state == "running" or (not (out_dir / "grasps.csv").exists() and (rec or markers)
-                              and state != "done"):
+    # any recorded state but "done" (running, interrupted, ...) is a sweep not finished
+    if (rec is not None and state != "done") or \
+            (rec is None and markers and not (out_dir / "grasps.csv").exists()):
         raise DamagedResultsError(
             f"{out_dir} holds an unfinished sweep ({len(markers)} task(s) done, state "
             f"{state or 'unknown'!r} in {RECORD}): finish it with harness run CONFIG "
