@@ -1,13 +1,21 @@
 """`harness ...` command line. Each sub-command lives in harness/cli/<name>.py with
 ``register(subparsers)`` (argparse only, no heavy imports) and ``run(args) -> int``.
 
-Exit codes: 0 success, 2 bad input (a HarnessError: the message says what to fix).
+Exit codes: 0 success, 2 bad input (a HarnessError: the message says what to fix) or an
+output that cannot be written (OSError: read-only folder, full disk; one line naming the
+path), 128 + signal when stopped by SIGINT (130) or SIGTERM (143), with one line saying
+what was kept. A closed stdout (``harness ... | head``) ends the command quietly, as Unix
+tools do.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import errno
 import importlib
+import os
+import signal
 import sys
 
 # Order = order in --help.
@@ -50,24 +58,86 @@ def main(argv: list[str] | None = None) -> int:
 
     default_show = warnings.showwarning
     warnings.showwarning = show
+    old_term = _raise_on_sigterm()
     try:
         seed = getattr(args, "seed", None)
         if seed is not None and not 0 <= seed < 2**63:
             raise ConfigError(f"--seed {seed}: a seed is an integer 0 <= seed < 2**63")
-        return int(args.handler(args) or 0)
+        rc = int(args.handler(args) or 0)
+        sys.stdout.flush()  # here, not at exit, so a full disk or a closed pipe is caught
+        return rc
     except HarnessError as exc:
         # One line: some messages quote a library's multi-line text (MuJoCo's compiler).
         text = " ".join(line.strip() for line in str(exc).splitlines() if line.strip())
         print(f"harness {args.command}: error: {text}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        hint = ("; finished tasks are kept: run the same command with --resume to "
-                "continue" if args.command == "run" and not getattr(args, "resume", False)
-                else "; finished tasks are kept: run it again to continue"
-                if args.command == "run" else "")
-        print(f"harness {args.command}: interrupted{hint}", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM (Interrupted)
+        from harness.core.errors import Interrupted
+        signum = exc.signum if isinstance(exc, Interrupted) else signal.SIGINT
+        for sig in (signal.SIGINT, signal.SIGTERM):  # the message is not interrupted
+            signal.signal(sig, signal.SIG_IGN)
+        text = getattr(exc, "message", "")
+        if not text:
+            name = signal.Signals(signum).name
+            hint = ("; finished tasks are kept: run the same command with --resume to "
+                    "continue" if args.command == "run" and not getattr(args, "resume", False)
+                    else "; finished tasks are kept: run it again to continue"
+                    if args.command == "run" else "")
+            text = f"interrupted ({name}){hint}"
+        _say(f"harness {args.command}: {text}")
+        return 128 + int(signum)
+    except BrokenPipeError as exc:
+        if exc.filename is not None:  # a file or socket of ours, not stdout
+            return _os_error(args.command, exc)
+        # The reader of stdout went away (| head): end quietly, with the status of a
+        # process killed by SIGPIPE, as Unix tools do. stdout is pointed at /dev/null so
+        # the interpreter's flush at exit does not print "Exception ignored ...".
+        _quiet_stdout()
+        return 128 + signal.SIGPIPE
+    except OSError as exc:  # an output that cannot be written: read-only, full disk
+        if exc.filename is None:  # stdout (> /dev/full): its buffer would fail again at exit
+            _quiet_stdout()
+        return _os_error(args.command, exc)
     finally:
         warnings.showwarning = default_show
+        if old_term is not None:
+            signal.signal(signal.SIGTERM, old_term)
+
+
+def _raise_on_sigterm():
+    """SIGTERM (kill, docker stop) raises Interrupted like Ctrl-C raises KeyboardInterrupt,
+    so every command cleans up and says so in one line; returns the previous handler."""
+    from harness.core.errors import Interrupted
+
+    def handler(signum, frame):
+        raise Interrupted(signum)
+
+    try:
+        return signal.signal(signal.SIGTERM, handler)
+    except ValueError:  # not the main thread (main() called from a thread)
+        return None
+
+
+def _say(line: str) -> None:
+    """One line on stderr; a closed stderr is not worth a traceback."""
+    with contextlib.suppress(OSError, ValueError):
+        print(line, file=sys.stderr, flush=True)
+
+
+def _quiet_stdout() -> None:
+    with contextlib.suppress(OSError, ValueError):
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+
+
+def _os_error(command: str, exc: OSError) -> int:
+    """One line naming the path and the system's reason (EROFS, ENOSPC, EACCES, ...)."""
+    where = exc.filename if exc.filename is not None else "standard output"
+    reason = (exc.strerror or os.strerror(exc.errno)) if exc.errno else str(exc)
+    code = errno.errorcode.get(exc.errno, "") if exc.errno else ""
+    _say(f"harness {command}: error: cannot write {where}: {reason}"
+         f"{f' ({code})' if code else ''}; choose a writable place with free space")
+    return 2
 
 

@@ -63,6 +63,18 @@ class CacheError(HarnessError):
     """A cache file that cannot be trusted (caught inside the cache: it is recomputed)."""
 
 
+class Interrupted(KeyboardInterrupt):
+    """SIGINT or SIGTERM received (``signum``): the command stops, cleans up and exits
+    128 + signum. ``message`` says what was kept and how to go on (one line), when known.
+
+    A KeyboardInterrupt, so code that already cleans up on Ctrl-C does so on SIGTERM too.
+    """
+
+    def __init__(self, signum: int, message: str = ""):
+        super().__init__(signum, message)
+        self.signum, self.message = int(signum), message
+
+
 class HarnessWarning(UserWarning):
     """Root of the warnings the harness issues (via the warnings module, so users see them)."""
 

@@ -58,13 +58,28 @@ def boolean(obj, name: str, *, error: type[Exception] = ConfigError) -> None:
         raise error(f"{name} = {v!r} must be true or false")
 
 
+def suggest(value: object, valid: Sequence[str], cutoff: float = 0.6) -> str:
+    """``"did you mean 'x'? "`` for the closest valid name, or "" when none is close.
+
+    Case-insensitive: 'random4SP' was offered 'random' (difflib compares case-sensitively,
+    and 'random' shares more characters) instead of 'random4sp'.
+    """
+    text = str(value)
+    lower: dict[str, str] = {}
+    for v in valid:
+        lower.setdefault(str(v).lower(), str(v))
+    if text.lower() in lower:
+        return f"did you mean {lower[text.lower()]!r}? "
+    close = difflib.get_close_matches(text.lower(), list(lower), n=1, cutoff=cutoff)
+    return f"did you mean {lower[close[0]]!r}? " if close else ""
+
+
 def choice(obj, name: str, allowed: Sequence[str], *,
            error: type[Exception] = ConfigError) -> None:
     """One of ``allowed`` (the message suggests the closest one)."""
     v = getattr(obj, name)
     if v not in allowed:
-        close = difflib.get_close_matches(str(v), list(allowed), n=1)
-        hint = f"did you mean {close[0]!r}? " if close else ""
+        hint = suggest(v, allowed)
         raise error(f"{name} = {v!r} is unknown; {hint}choose one of {', '.join(allowed)}")
 
 

@@ -36,7 +36,6 @@ writer; ``load_config`` reads it back to an equal config.
 from __future__ import annotations
 
 import dataclasses
-import difflib
 import math
 import tomllib
 import types
@@ -120,8 +119,7 @@ class PlannerSweep:
               f"{', '.join(valid)}", list(self.strategies))
         for i, s in enumerate(self.strategies):
             if s not in valid:
-                close = difflib.get_close_matches(s, list(valid), n=1)
-                hint = f"did you mean {close[0]!r}? " if close else ""
+                hint = validate.suggest(s, valid)
                 raise ConfigError(f"strategies[{i}]: unknown strategy {s!r}; {hint}"
                                   f"valid: {', '.join(valid)}")
         if len(set(self.strategies)) != len(self.strategies):
@@ -381,6 +379,9 @@ def load_config(path: str | Path, overrides: dict[str, dict[str, Any]] | None = 
                 ) -> ExperimentConfig:
     """Read and validate an experiment TOML file; ``overrides`` = {section: {key: value}}."""
     path = Path(path)
+    if path.is_dir():
+        raise ConfigError(f"{path} is a directory, not a TOML file; give the experiment's "
+                          f".toml file (e.g. {path / 'experiment.toml'})")
     if not path.is_file():
         raise ConfigError(f"config file not found: {path}")
     try:
@@ -504,8 +505,7 @@ def _validate_objects(o: ObjectsSection, base_dir: Path) -> None:
             if Path(name).suffix == "" and "/" not in name:
                 from harness.geometry.models import shipped_model_names
                 models = shipped_model_names()
-                close = difflib.get_close_matches(name, list(BUILTINS) + models, n=1)
-                hint = f"did you mean {close[0]!r}? " if close else ""
+                hint = validate.suggest(name, list(BUILTINS) + models)
                 more = f"; models: {', '.join(models)}" if models else ""
                 raise ConfigError(f"objects.names[{i}]: unknown object {name!r}; {hint}"
                                   f"built-ins: {', '.join(BUILTINS)}{more} (or a mesh file "
@@ -551,8 +551,7 @@ def _check_keys(given, valid, prefix: str) -> None:
     valid = list(valid)
     for key in given:
         if key not in valid:
-            close = difflib.get_close_matches(key, valid, n=1, cutoff=0.5)
-            hint = f"did you mean {close[0]!r}? " if close else ""
+            hint = validate.suggest(key, valid, cutoff=0.5)
             where = f"{prefix}.{key}" if prefix else f"[{key}]"
             what = "key" if prefix else "section"
             raise ConfigError(f"{where}: unknown {what}; {hint}valid {what}s"

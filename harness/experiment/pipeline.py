@@ -16,6 +16,8 @@ Table schemas (the public contract, docs/formats.md) are the constants below.
 from __future__ import annotations
 
 import dataclasses
+import functools
+import hashlib
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -41,6 +43,7 @@ class TaskSpec:
     strategy: str
     mu: float
     repetition: int = 0
+    source: str | None = None  # where the mesh file is (None: ``object``, from the cwd)
 
     @property
     def task_id(self) -> str:
@@ -48,11 +51,48 @@ class TaskSpec:
 
     @property
     def identity(self) -> str:
-        return f"{self.object}|{self.strategy}|{self.mu!r}|{self.repetition}"
+        """``object|strategy|mu|repetition``, the object as :func:`object_identity` names
+        it (a mesh file by its content, never by where it lives)."""
+        return (f"{object_identity(self.source or self.object)}|{self.strategy}|"
+                f"{self.mu!r}|{self.repetition}")
 
     def seed_sequence(self, seed: int) -> np.random.SeedSequence:
         """SeedSequence from the seed and a stable hash of the task's identity."""
         return np.random.SeedSequence(int(seed), spawn_key=stable_key(self.identity))
+
+
+def object_identity(source: str | Path) -> str:
+    """How a task's identity (its seeds) names its object.
+
+    A built-in or shipped model by its name; a mesh file by ``sha256:<hex>`` of its bytes.
+    The identity held the path as given, so the same box.stl planned from two folders, a
+    moved project folder or a ``--resume`` from the stored config.toml (which holds
+    resolved paths) gave other seeds and other tables. The scale is not part of it (as for
+    built-ins): it is in the config's identity, and ``harness plan --scale`` and a sweep
+    of the same scale draw the same seeds.
+    """
+    key = str(source)
+    from harness.geometry.objects import BUILTINS
+    if key in BUILTINS:
+        return key
+    path = Path(key).expanduser()
+    try:
+        st = path.stat()
+    except OSError:
+        return key  # a shipped model's name (or a file that load_object will refuse)
+    if not path.is_file():
+        return key
+    return "sha256:" + _file_sha256(str(path.resolve()), st.st_mtime_ns, st.st_size)
+
+
+@functools.lru_cache(maxsize=256)
+def _file_sha256(path: str, mtime_ns: int, size: int) -> str:
+    """SHA-256 of a file's bytes, cached while its mtime and size stay the same."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
 
 
 def seed_key_text(ss: np.random.SeedSequence) -> str:

@@ -13,6 +13,11 @@ files. The rules here:
 * **Nothing is deleted before validation.** :func:`plan_folder` only inspects and returns
   what would be removed; the caller removes (:func:`remove_planned`) once the config has
   been validated and the executor has started.
+* **One sweep at a time.** :func:`folder_lock` holds ``sweep.lock`` (the owner's pid,
+  host and start time) for the sweep's life; a second run, ``--resume`` or
+  ``--overwrite`` of a folder whose owner is alive is refused (:class:`FolderBusyError`),
+  a lock left by a dead process is taken over with a warning. The lock file is never
+  listed, recorded or removed as a result file.
 * **Verified files.** A task's marker carries each file's row count and SHA-256
   (:func:`file_digest`); :func:`verify_files` re-checks them before a task is trusted on
   ``--resume`` or merged.
@@ -20,18 +25,25 @@ files. The rules here:
 
 from __future__ import annotations
 
+import contextlib
 import fnmatch
 import hashlib
 import json
+import os
 import shutil
+import socket
+import time
+import warnings
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from harness.core.errors import OutputError
+from harness.core.errors import HarnessWarning, OutputError
 from harness.core.io import write_json_atomic
 
 RECORD = "sweep.json"
 RECORD_FORMAT = 1
+LOCK = "sweep.lock"
 TASKS_DIR = "tasks"
 # Top-level files a sweep (run + merge + report) writes. Plots are named by the report;
 # any PNG/Markdown is accepted in a folder that has a sweep record.
@@ -49,6 +61,10 @@ MAX_LISTED = 5  # files named in a message; the count says how many more
 
 class OutputFolderError(OutputError):
     """A results folder the sweep may not write into (foreign files, another config)."""
+
+
+class FolderBusyError(OutputFolderError):
+    """A results folder another live sweep is writing into (its ``sweep.lock``)."""
 
 
 @dataclass(frozen=True)
@@ -124,7 +140,7 @@ def folder_files(out_dir: Path) -> list[str]:
     """Every file under ``out_dir``, relative, sorted (folders themselves are not listed)."""
     out_dir = Path(out_dir)
     return sorted(str(p.relative_to(out_dir)) for p in out_dir.rglob("*")
-                  if p.is_file() or p.is_symlink())
+                  if (p.is_file() or p.is_symlink()) and p != out_dir / LOCK)
 
 
 def _is_sweep_file(rel: str, record: dict | None) -> bool:
@@ -164,12 +180,12 @@ def plan_folder(out_dir: str | Path, identity: str, resume: bool = False,
             if not anc.is_dir():
                 raise OutputFolderError(f"--output {out_dir}: {anc} is a file, not a folder")
             break
-    if not out_dir.exists():
+    files = folder_files(out_dir) if out_dir.is_dir() else []
+    if not out_dir.exists() or (not files and _created_by_lock(out_dir)):
         if resume:
             raise OutputFolderError(f"--resume: {out_dir} does not exist; there is nothing to "
                                     "resume (run without --resume)")
         return FolderPlan(out_dir, "new")
-    files = folder_files(out_dir)
     if not files:
         if resume:
             raise OutputFolderError(f"--resume: {out_dir} is empty; there is nothing to resume "
@@ -215,3 +231,157 @@ def remove_planned(plan: FolderPlan) -> None:
     tdir = plan.out_dir / TASKS_DIR
     if plan.remove and tdir.is_dir() and not any(tdir.iterdir()):
         shutil.rmtree(tdir, ignore_errors=True)
+
+
+# ---------------------------------------------------------------------------------------
+# the folder lock
+# ---------------------------------------------------------------------------------------
+# folders this process holds, {resolved path: [depth, created]}: folder_lock is re-entrant,
+# so the CLI can hold it across run_sweep and the report while run_sweep takes it too;
+# ``created``: the folder did not exist before the lock (plan_folder treats it as absent
+# while it holds nothing else).
+_HELD: dict[Path, list] = {}
+
+
+def _created_by_lock(out_dir: Path) -> bool:
+    held = _HELD.get(Path(out_dir).resolve())
+    return bool(held and held[1])
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # alive, another user's
+        return True
+    except OSError:
+        return False
+    return True
+
+
+def _pid_start(pid: int) -> str | None:
+    """The process's start time in clock ticks since boot (/proc), to tell a reused pid."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+        return stat.rsplit(")", 1)[1].split()[19]
+    except (OSError, IndexError):
+        return None
+
+
+def lock_owner(out_dir: str | Path) -> dict | None:
+    """The live owner of ``out_dir``'s lock ({"pid", "host", "since"}), or None when the
+    folder is unlocked or its lock is stale (dead pid on this host). Inspects only."""
+    owner = _read_lock(Path(out_dir).expanduser() / LOCK)
+    return owner if owner is not None and _lock_is_live(owner) else None
+
+
+def _read_lock(path: Path) -> dict | None:
+    try:
+        owner = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        return None
+    except (OSError, ValueError):
+        return {"pid": None, "host": None}  # unreadable: half-written or damaged
+    return owner if isinstance(owner, dict) else {"pid": None, "host": None}
+
+
+def _lock_is_live(owner: dict) -> bool:
+    pid, host = owner.get("pid"), owner.get("host")
+    if not isinstance(pid, int):
+        return False  # damaged lock file: nobody can be holding it usefully
+    if host != socket.gethostname():
+        return True  # another machine's process: cannot be checked from here
+    if not _pid_alive(pid):
+        return False
+    start = owner.get("start")
+    return start is None or _pid_start(pid) in (None, start)  # a reused pid is not it
+
+
+def busy_message(out_dir: Path, owner: dict) -> str:
+    pid, host = owner.get("pid"), owner.get("host")
+    here = host == socket.gethostname()
+    who = f"pid {pid}" if here else f"pid {pid} on host {host}"
+    stop = f" (kill {pid})" if here else ""
+    dead = "" if here else f"; if it is no longer running, remove {out_dir / LOCK}"
+    return (f"results folder {out_dir}: another sweep ({who}, since "
+            f"{owner.get('since', '?')}) is running in it; wait for it to finish or stop "
+            f"it{stop}, then run again (--resume keeps its finished tasks), or choose "
+            f"another --output{dead}")
+
+
+@contextlib.contextmanager
+def folder_lock(out_dir: str | Path) -> Iterator[Path]:
+    """Hold ``<out_dir>/sweep.lock`` while the block runs: one sweep per results folder.
+
+    Raises :class:`FolderBusyError` when a live process (this host: its pid exists and
+    started when the lock says; another host: always assumed live) holds it. A stale lock
+    (dead pid) is taken over with a warning. Re-entrant within a process: the CLI holds it
+    across ``run_sweep`` and the report, and ``run_sweep`` takes it again. The folder is
+    created if needed, and removed again on release if the lock was all it held.
+    """
+    out_dir = Path(out_dir).expanduser()
+    key = out_dir.resolve()
+    if key in _HELD:
+        _HELD[key][0] += 1
+        try:
+            yield out_dir / LOCK
+        finally:
+            _HELD[key][0] -= 1
+        return
+    created = not out_dir.exists()
+    path = _acquire(out_dir)
+    _HELD[key] = [1, created]
+    try:
+        yield path
+    finally:
+        del _HELD[key]
+        _release(path)
+        if created:
+            with contextlib.suppress(OSError):
+                out_dir.rmdir()  # only when empty: a sweep that never started
+
+
+def _acquire(out_dir: Path) -> Path:
+    path = out_dir / LOCK
+    me = {"pid": os.getpid(), "host": socket.gethostname(), "start": _pid_start(os.getpid()),
+          "since": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputError(f"cannot create results folder {out_dir}: "
+                          f"{exc.strerror or exc}") from None
+    for _ in range(3):
+        try:
+            fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+        except FileExistsError:
+            owner = _read_lock(path)
+            if owner is None:
+                continue  # released meanwhile: try again
+            if _lock_is_live(owner):
+                raise FolderBusyError(busy_message(out_dir, owner)) from None
+            # Stale: moved aside first, so of two processes taking it over only one does.
+            aside = path.with_name(f".{LOCK}.{os.getpid()}.stale")
+            try:
+                os.rename(path, aside)
+            except FileNotFoundError:
+                continue
+            aside.unlink(missing_ok=True)
+            warnings.warn(f"{out_dir}: taking over the lock of a sweep that is no longer "
+                          f"running (pid {owner.get('pid')}, since {owner.get('since', '?')})",
+                          HarnessWarning, stacklevel=3)
+            continue
+        except OSError as exc:
+            raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from None
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            json.dump(me, fh)
+        return path
+    raise FolderBusyError(f"results folder {out_dir}: its lock {path} keeps changing; "
+                          "another sweep is starting in it, choose another --output")
+
+
+def _release(path: Path) -> None:
+    owner = _read_lock(path)
+    if owner is not None and owner.get("pid") == os.getpid():
+        with contextlib.suppress(OSError):
+            path.unlink()

@@ -28,13 +28,24 @@ are sorted by task order (config order of objects, strategies, mu, repetitions),
 byte-identical whatever the executor, the worker count or the order tasks finish in.
 Wall-clock columns (planning, scoring, shaking times) change from run to run and live
 only in ``timings.csv``, which is not part of that promise.
+
+Interruption: while a sweep runs, SIGINT (Ctrl-C) and SIGTERM (``kill``, ``docker stop``)
+stop it cleanly. Workers ignore SIGINT (a Ctrl-C reaches the whole process group, and each
+worker printed its own traceback); the parent terminates them, the queued tasks are
+dropped, ``sweep.json`` says ``"interrupted"``, and :class:`~harness.core.errors.Interrupted`
+carries the one line saying what was kept (finished tasks) and how to go on (``--resume``).
+The results folder is locked for the sweep's life (:func:`~harness.experiment.results.
+folder_lock`, re-entrant: a caller that writes more afterwards, the report, holds it too).
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
+import signal
 import sys
+import threading
 import time
 import traceback
 import warnings
@@ -44,15 +55,17 @@ from pathlib import Path
 import numpy as np
 
 from harness.core import errors
-from harness.core.errors import ConfigError, HarnessWarning
+from harness.core.errors import ConfigError, HarnessWarning, Interrupted, OutputError
 from harness.core.io import write_atomic, write_csv_atomic, write_json_atomic
 from harness.core.seeds import stable_key
 from harness.experiment import pipeline
 from harness.experiment.config import ExperimentConfig, to_toml
 from harness.experiment.pipeline import TASK_COLUMNS, TaskSpec
 from harness.experiment.results import (
+    OutputFolderError,
     file_digest,
     folder_files,
+    folder_lock,
     plan_folder,
     read_record,
     remove_planned,
@@ -71,6 +84,8 @@ QUEUE_PER_WORKER = 4
 POOL_RETRIES = 2
 TASK_FILES = ("grasps", "trials")
 BOOTSTRAP_SAMPLES = 1000
+# Folders of the repository (beside the package) that results may never be written into.
+SOURCE_DIRS = ("harness", "tests", "models", "docs", "experiments", "benchmarks")
 PACKAGES = ("numpy", "scipy", "mujoco", "coacd", "trimesh", "pandas", "matplotlib", "dask",
             "distributed", "grasp-harness")
 
@@ -88,11 +103,12 @@ class Task:
     strategy: str
     mu: float
     repetition: int
+    source: str = ""    # cfg.object_source(object): the resolved mesh path, or the name
 
     @property
     def spec(self) -> TaskSpec:
         return TaskSpec(self.object, self.object_name, self.strategy, self.mu,
-                        self.repetition)
+                        self.repetition, source=self.source or None)
 
     @property
     def task_id(self) -> str:
@@ -117,11 +133,12 @@ def enumerate_tasks(cfg: ExperimentConfig) -> list[Task]:
     """object × strategy × mu × repetition, in config order."""
     tasks = []
     for obj in cfg.objects.names:
-        name = Path(obj).stem
+        name, source = Path(obj).stem, cfg.object_source(obj)
         for strategy in cfg.planner.strategies:
             for mu in cfg.friction.mu:
                 for rep in range(cfg.sweep.repetitions):
-                    tasks.append(Task(len(tasks), obj, name, strategy, float(mu), rep))
+                    tasks.append(Task(len(tasks), obj, name, strategy, float(mu), rep,
+                                      source))
     return tasks
 
 
@@ -195,7 +212,14 @@ def task_warnings(marker: dict) -> list[tuple[type[HarnessWarning], str]]:
 
 def _init_worker() -> None:
     """Process-pool initializer: harness warnings outside a task are not printed raw by
-    the worker either (a task's own are recorded in its marker, see :func:`run_task`)."""
+    the worker either (a task's own are recorded in its marker, see :func:`run_task`).
+
+    SIGINT is ignored: Ctrl-C reaches every process of the terminal's process group, and
+    each worker printed a KeyboardInterrupt traceback (60-80 lines for 2 workers) and
+    went on with its task. The parent stops the workers (SIGTERM, whose default action
+    ends them silently; see _Executor.terminate).
+    """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     warnings.filterwarnings("ignore", category=HarnessWarning)
 
 
@@ -221,9 +245,16 @@ class Progress:
     ETA at the start of a sweep by minutes.
     """
 
+    # Not on a terminal (a log file, CI, nohup): one newline-terminated line per task at
+    # most every LOG_EVERY_S seconds or LOG_EVERY_FRACTION of the sweep, and for every
+    # failed task and the last one (10^5 tasks were 10^5 lines).
+    LOG_EVERY_S = 10.0
+    LOG_EVERY_FRACTION = 0.1
+
     def __init__(self, total: int, skipped: int = 0, stream=None, enabled: bool = True,
                  workers: int = 1):
         self.total, self.done, self.failed = total, skipped, 0
+        self._logged_at, self._logged_step = -np.inf, -1
         self.workers = max(1, int(workers))
         self.durations: list[float] = []
         self.stream = stream if stream is not None else sys.stderr
@@ -255,6 +286,12 @@ class Progress:
             if self.done >= self.total:
                 self.stream.write("\n")
         else:
+            now = time.monotonic()
+            step = int(self.done / max(self.total, 1) / self.LOG_EVERY_FRACTION)
+            if ok and self.done < self.total and step == self._logged_step \
+                    and now - self._logged_at < self.LOG_EVERY_S:
+                return
+            self._logged_at, self._logged_step = now, step
             what = "ok" if ok else f"FAILED ({marker.get('error', '?')})"
             self.stream.write(f"harness run: [{self.done}/{self.total}] {marker['task_id']} "
                               f"{what} {marker.get('total_s', 0):.1f}s, elapsed {elapsed}, "
@@ -320,10 +357,14 @@ class _Executor:
                                   "; give the address of a running one, e.g. "
                                   "tcp://host:8786") from None
             return
-        self.cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1,
-                                    processes=True, dashboard_address=None,
-                                    silence_logs=logging.ERROR)
-        self.client = Client(self.cluster)
+        # The worker processes are started with SIGINT ignored, which they inherit (a
+        # Python started with SIGINT ignored keeps it so): a Ctrl-C to the process group
+        # printed 98 lines of tracebacks from the Dask workers and nannies.
+        with _sigint_ignored():
+            self.cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1,
+                                        processes=True, dashboard_address=None,
+                                        silence_logs=logging.ERROR)
+            self.client = Client(self.cluster)
 
     def run(self, cfg, tasks: list[Task], out_dir: Path, on_done) -> None:
         window = max(1, self.workers * QUEUE_PER_WORKER)
@@ -405,6 +446,113 @@ class _Executor:
             self.client.close()
         if self.cluster is not None:
             self.cluster.close()
+        self.pool = self.client = self.cluster = None
+
+    def terminate(self, grace_s: float = 2.0) -> None:
+        """Stop now (interrupted): queued tasks dropped, running ones killed, every
+        worker process gone. A worker killed mid-write leaves at most a temp file
+        (removed by --resume); its task has no marker, so it runs again."""
+        children = _child_processes()
+        if self.pool is not None:
+            procs = list((getattr(self.pool, "_processes", None) or {}).values())
+            self.pool.shutdown(wait=False, cancel_futures=True)
+            for proc in procs:  # SIGTERM: its default action ends a worker silently
+                with contextlib.suppress(Exception):
+                    proc.terminate()
+            deadline = time.monotonic() + grace_s
+            for proc in procs:
+                with contextlib.suppress(Exception):
+                    proc.join(max(0.0, deadline - time.monotonic()))
+                    if proc.is_alive():
+                        proc.kill()
+                        proc.join(1.0)
+        if self.client is not None or self.cluster is not None:
+            import logging
+            # A cluster closed under running tasks logs its workers' deaths: not news here.
+            for name in ("distributed", "tornado", "asyncio"):
+                logging.getLogger(name).setLevel(logging.CRITICAL + 1)
+            if self.client is not None and self.cluster is not None:
+                with contextlib.suppress(Exception):
+                    self.client.close(timeout=grace_s)
+            with contextlib.suppress(Exception):
+                if self.cluster is not None:
+                    self.cluster.close(timeout=grace_s)
+                else:  # a remote scheduler's workers are not ours: our tasks are cancelled
+                    self.client.cancel(list(self.client.futures.values()), force=True)
+                    self.client.close(timeout=grace_s)
+        self.pool = self.client = self.cluster = None
+        _kill_processes(children, grace_s)
+
+
+@contextlib.contextmanager
+def _sigint_ignored():
+    """SIGINT ignored while child processes are started (they inherit it), then restored."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
+
+
+def _child_processes() -> list:
+    """This process's descendants (psutil, a dependency of distributed), or []."""
+    try:
+        import psutil
+        return psutil.Process().children(recursive=True)
+    except Exception:  # pragma: no cover - psutil missing or /proc unreadable
+        return []
+
+
+def _kill_processes(procs: list, grace_s: float) -> None:
+    """SIGTERM, then SIGKILL after ``grace_s``, for the processes still alive; never the
+    multiprocessing helpers (resource tracker, forkserver), which exit with this process
+    and whose killing would print warnings."""
+    try:
+        import psutil
+    except ImportError:  # pragma: no cover - comes with distributed
+        return
+    procs = [p for p in procs if not _is_mp_helper(p)]
+    for p in procs:
+        with contextlib.suppress(psutil.Error):
+            p.terminate()
+    _, alive = psutil.wait_procs(procs, timeout=grace_s)
+    for p in alive:
+        with contextlib.suppress(psutil.Error):
+            p.kill()
+    psutil.wait_procs(alive, timeout=1.0)
+
+
+def _is_mp_helper(proc) -> bool:
+    try:
+        cmd = " ".join(proc.cmdline())
+    except Exception:
+        return False
+    return "multiprocessing.resource_tracker" in cmd or "multiprocessing.forkserver" in cmd
+
+
+@contextlib.contextmanager
+def _stop_on_signals():
+    """SIGINT and SIGTERM raise :class:`Interrupted` in the main thread (once: a second
+    signal while the sweep cleans up is ignored, so the cleanup finishes)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    sigs = (signal.SIGINT, signal.SIGTERM)
+
+    def handler(signum, frame):
+        for s in sigs:
+            signal.signal(s, signal.SIG_IGN)
+        raise Interrupted(signum)
+
+    old = {s: signal.signal(s, handler) for s in sigs}
+    try:
+        yield
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
 
 
 def _result_or_error(fut, task: Task) -> dict:
@@ -471,8 +619,13 @@ def run_sweep(cfg: ExperimentConfig, *, out_dir: str | Path | None = None,
     Raises before touching the results folder when the folder belongs to someone else
     (:class:`~harness.experiment.results.OutputFolderError`), the sweep is over
     ``task_limit`` tasks without ``yes``, or the executor cannot start.
+
+    The folder is locked (:func:`~harness.experiment.results.folder_lock`) from before it
+    is inspected until the merge is written; a live owner's folder raises
+    :class:`~harness.experiment.results.FolderBusyError`. SIGINT and SIGTERM stop the
+    workers and raise :class:`~harness.core.errors.Interrupted` (its ``message`` says what
+    was kept), with ``sweep.json`` in state ``"interrupted"``.
     """
-    import datetime
     out_dir = Path(out_dir).expanduser() if out_dir is not None else cfg.results_dir
     executor = executor or ("dask" if scheduler else cfg.sweep.executor)
     scheduler = scheduler if scheduler is not None else cfg.sweep.scheduler
@@ -487,6 +640,18 @@ def run_sweep(cfg: ExperimentConfig, *, out_dir: str | Path | None = None,
         raise ConfigError(f"the sweep has {n_tasks} tasks (> {task_limit}: objects x "
                           "strategies x mu x repetitions); pass --yes to run them all, or "
                           "shrink the config")
+    check_output_location(out_dir)
+    with folder_lock(out_dir), _stop_on_signals():
+        return _run_locked(cfg, out_dir, executor=executor, workers=workers,
+                           scheduler=scheduler, resume=resume, overwrite=overwrite,
+                           progress=progress, command=command)
+
+
+def _run_locked(cfg: ExperimentConfig, out_dir: Path, *, executor: str, workers: int,
+                scheduler: str | None, resume: bool, overwrite: bool, progress: bool,
+                command: list[str] | None) -> SweepResult:
+    """run_sweep once the folder is locked and SIGINT / SIGTERM raise Interrupted."""
+    import datetime
     ident = cfg.identity()
     plan = plan_folder(out_dir, ident, resume=resume, overwrite=overwrite)  # inspects only
     tasks = enumerate_tasks(cfg)
@@ -506,6 +671,9 @@ def run_sweep(cfg: ExperimentConfig, *, out_dir: str | Path | None = None,
     bar = Progress(len(tasks), skipped=len(tasks) - len(todo), enabled=progress,
                    workers=workers)
     pool = _Executor(executor, min(workers, max(len(todo), 1)), scheduler)  # may raise
+    markers = dict(done)
+    previous: list[str] = []
+    started = False
     try:
         # Validation and start-up succeeded: only now is anything removed or written.
         if plan.mode == "overwrite" and plan.remove:
@@ -513,8 +681,9 @@ def run_sweep(cfg: ExperimentConfig, *, out_dir: str | Path | None = None,
         previous = (read_record(out_dir) or {}).get("files", []) if resume else []
         remove_planned(plan)  # overwrite: the previous sweep's files; resume: stale temp files
         (out_dir / TASKS_DIR).mkdir(parents=True, exist_ok=True)
-        write_record(out_dir, ident, "running", files=[f for f in previous
-                                                         if (out_dir / f).exists()])
+        previous = [f for f in previous if (out_dir / f).exists()]
+        write_record(out_dir, ident, "running", files=previous)
+        started = True
         start = datetime.datetime.now(datetime.UTC)
         t0 = time.perf_counter()
         write_atomic(out_dir / "config.toml",
@@ -524,7 +693,6 @@ def run_sweep(cfg: ExperimentConfig, *, out_dir: str | Path | None = None,
             bar.log(f"resuming: {len(done)} of {len(tasks)} tasks verified")
         for tid, why in rerun.items():
             bar.log(f"re-running {tid}: {why}")
-        markers = dict(done)
         warned: set[str] = set()
 
         def on_done(task: Task, marker: dict) -> None:
@@ -541,9 +709,21 @@ def run_sweep(cfg: ExperimentConfig, *, out_dir: str | Path | None = None,
             bar.log(f"{len(todo)} tasks on {executor} executor, {pool.workers} worker(s)"
                     + (f", scheduler {scheduler}" if scheduler and executor == "dask" else ""))
             pool.run(cfg, submission_order(todo), out_dir, on_done)
-    finally:
         pool.close()
-    bad = merge_results(cfg, out_dir, tasks, markers)
+        bad = merge_results(cfg, out_dir, tasks, markers)
+    except KeyboardInterrupt as exc:  # SIGINT / SIGTERM (Interrupted) or a bare Ctrl-C
+        for sig in (signal.SIGINT, signal.SIGTERM):  # the cleanup is not interrupted
+            with contextlib.suppress(ValueError):
+                signal.signal(sig, signal.SIG_IGN)
+        signum = getattr(exc, "signum", signal.SIGINT)
+        pool.terminate()
+        if bar.tty and bar.enabled:
+            bar.stream.write("\n")
+        raise Interrupted(signum, _interrupted_line(cfg, out_dir, tasks, ident, previous,
+                                                    signum, started, resume)) from None
+    finally:
+        if pool.pool is not None or pool.client is not None:  # failed: stop, do not wait
+            pool.terminate()
     wall = time.perf_counter() - t0
     failed = sum(markers.get(t.task_id, {}).get("status") != "ok" or t.task_id in bad
                  for t in tasks)
@@ -556,6 +736,39 @@ def run_sweep(cfg: ExperimentConfig, *, out_dir: str | Path | None = None,
         bar.log(f"{failed} task(s) failed: see {out_dir / 'task_errors.csv'}")
     return SweepResult(out_dir, len(tasks), len(todo), len(tasks) - len(todo), failed, wall,
                        rerun=len(rerun), removed=len(plan.remove))
+
+
+def _interrupted_line(cfg, out_dir: Path, tasks: list[Task], ident: str,
+                      previous: list[str], signum: int, started: bool, resume: bool) -> str:
+    """Record the interruption in sweep.json; the one line saying what was kept."""
+    name = signal.Signals(signum).name
+    if not started:
+        return f"interrupted ({name}) before the sweep started; nothing was written"
+    kept = sum(m.get("status") == "ok" and m.get("config") == ident
+               for m in finished_markers(out_dir, tasks).values())
+    with contextlib.suppress(OutputError):
+        write_record(out_dir, ident, "interrupted", files=previous,
+                     extra={"interrupted_by": name, "tasks_kept": kept})
+    again = "run the same command" if resume else "run the same command with --resume"
+    return (f"interrupted ({name}): {kept} of {len(tasks)} tasks finished and kept in "
+            f"{out_dir}; {again} to continue")
+
+
+def check_output_location(out_dir: str | Path) -> None:
+    """Results never land inside the installed package's source, nor in the source folders
+    of the repository that holds it (a test or experiment pointing ``output`` at them)."""
+    import harness
+    target = Path(out_dir).expanduser().resolve()
+    pkg = Path(harness.__file__).resolve().parent
+    repo = pkg.parent
+    places = [pkg]
+    if (repo / "pyproject.toml").is_file():  # a source checkout (editable install)
+        places += [repo / d for d in SOURCE_DIRS]
+    for place in places:
+        if target == place or place in target.parents:
+            raise OutputFolderError(
+                f"--output {out_dir}: inside the harness's source folder {place}; results "
+                "go elsewhere (e.g. results/<name> or a folder outside the repository)")
 
 
 def seal_folder(out_dir: Path, identity: str) -> None:
@@ -658,6 +871,11 @@ def summarize(cfg: ExperimentConfig, tasks: list[Task], grasps, timings):
     from harness.experiment.stats import cluster_bootstrap_ci
     rows = []
     groups = dict.fromkeys((t.object_name, t.strategy, t.mu) for t in tasks)
+    # The epsilon columns of the metrics this config scores ([metrics] metrics; eps_l1
+    # always), or that the tables hold: metrics = ["l1", "volume"] has no eps_linf, and
+    # the summary raised KeyError 'eps_linf' after every task had run.
+    eps_cols = [c for c in ("eps_l1", "eps_linf")
+                if c == "eps_l1" or c in grasps or cfg.score.wants(c.removeprefix("eps_"))]
     for obj, strat, mu in groups:
         sel = (grasps["object"] == obj) & (grasps["strategy"] == strat) & (grasps["mu"] == mu)
         g = grasps[sel] if len(grasps) else grasps
@@ -674,8 +892,8 @@ def summarize(cfg: ExperimentConfig, tasks: list[Task], grasps, timings):
                "grasps": n}
         fc = g["force_closure"].astype(bool).to_numpy() if n else np.zeros(0, bool)
         row["fc_ratio"] = float(fc.mean()) if n else np.nan
-        for col in ("eps_l1", "eps_linf"):
-            v = g[col].to_numpy(float) if n else np.zeros(0)
+        for col in eps_cols:
+            v = g[col].to_numpy(float) if n and col in g else np.full(n, np.nan)
             row[f"{col}_mean"] = float(v.mean()) if n else np.nan
             row[f"{col}_median"] = float(np.median(v)) if n else np.nan
         if n and "eps_l1_exact" in g:
