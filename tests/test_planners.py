@@ -14,7 +14,7 @@ from harness.analytic.metrics import force_closure
 from harness.core.errors import HarnessError, PlannerError
 from harness.core.grasps import read_grasps
 from harness.geometry.objects import SurfaceSamples, load_object
-from harness.planners import STRATEGIES, PlanConfig, plan_grasps
+from harness.planners import STRATEGIES, PlanConfig, get_planner, plan_grasps
 from harness.planners import concurrent as conc
 from harness.planners.random4sp import borst_prefilter, draw_candidates
 
@@ -229,6 +229,90 @@ def test_grasps_per_point_spreads_the_first_grasps(objects):
     assert len(counts) >= 8 and counts.max() <= 5
     assert np.array_equal(spread.indices, again.indices)
     assert _fc(obj, spread, 0.5).all()
+
+
+def test_grasps_per_point_stops_a_point_once_it_has_k():
+    """K grasps of one point cost no more than enumerating (or sampling) it: the draws
+    stop at K (issue: 655,360 subsets of one point gave 0 grasps in 0.5 s)."""
+    obj = load_object("l_shape")
+    s = obj.surface_samples(800, "even", seed=0)
+    kw = dict(time_limit_s=60, max_iterations=1)
+    plain = plan(obj, s, "near_cm", 0.5, np.random.default_rng(4), **kw)
+    k5 = plan(obj, s, "near_cm", 0.5, np.random.default_rng(4), grasps_per_point=5, **kw)
+    assert plain.stats["unspannable_points"] == 0 and len(plain) > 1000, plain.stats
+    assert len(k5) == 5 and k5.stats["points_k_drawn"] == 1
+    assert k5.stats["prefilter_passed"] * 100 < plain.stats["prefilter_passed"]
+    assert np.array_equal(k5.concurrent[0], plain.concurrent[0])  # the same point
+    # each is a 4-subset of the point's members that positively spans
+    mu_eff = get_planner("near_cm").effective_mu()
+    idx, v = conc.cone_membership(k5.concurrent[0], s.points, s.normals, mu_eff, 0.0)
+    row = {int(i): r for r, i in enumerate(idx)}
+    q = np.array([[row[int(i)] for i in g] for g in k5.indices])
+    assert conc.positively_spanning(v[q[:, 0]], v[q[:, 1]], v[q[:, 2]], v[q[:, 3]],
+                                    1e-3).all()
+    assert _fc(obj, k5, 0.5).all()
+
+
+def test_grasps_per_point_draws_each_spanning_subset_equally_often(rng):
+    """The first K distinct spanning draws are a uniform K-subset of the point's spanning
+    4-subsets: over many runs every one is picked about K / S of the time."""
+    from harness.planners.planner import GraspAccumulator
+    v = rng.normal(size=(40, 3))
+    v /= np.linalg.norm(v, axis=1)[:, None]
+    planner = get_planner("uniform", grasps_per_point=3)
+    full = np.concatenate([q for q, _ in conc.spanning_quadruples(v, 1e-3)])
+    keys = {tuple(r): i for i, r in enumerate(full)}
+    counts = np.zeros(len(full))
+    runs = 400
+    for seed in range(runs):
+        acc = GraspAccumulator(len(v), None)
+        st = {"prefilter_passed": 0, "points_sampled": 0, "points_k_drawn": 0,
+              "spanning_estimate": 0.0}
+        planner._point_k(np.zeros(3), np.arange(len(v)), v, 91390,
+                         np.random.default_rng(seed), float("inf"), acc, st)
+        assert acc.count == 3 and st["points_k_drawn"] == 1
+        for r in acc.indices():
+            counts[keys[tuple(r)]] += 1
+    expect = 3 * runs / len(full)
+    # chi-square over all spanning subsets, df = S - 1: mean S - 1, sd sqrt(2 (S - 1))
+    chi2 = float(np.sum((counts - expect) ** 2 / expect))
+    df = len(full) - 1
+    assert chi2 < df + 5 * np.sqrt(2 * df), (chi2, df)
+    # K above the spanning count: the point is enumerated, every spanning subset kept
+    acc = GraspAccumulator(len(v), None)
+    get_planner("uniform", grasps_per_point=10 ** 6)._point_k(
+        np.zeros(3), np.arange(len(v)), v, 91390, np.random.default_rng(0), float("inf"),
+        acc, st)
+    assert {tuple(r) for r in acc.indices()} == set(keys)
+
+
+def test_points_that_cannot_span_are_skipped(rng):
+    axes = np.vstack([np.eye(3), -np.eye(3)])
+    assert conc.spans_r3(axes)  # spans, though no 4 of these do
+    assert not conc.spans_r3(axes[[0, 1, 2, 3, 4]])  # -z missing: the half-space z >= 0
+    assert not conc.spans_r3(np.array([[1, 0, 0], [0, 1, 0], [-1, -1, 0], [1, 1, 0.0]]))
+    for _ in range(200):  # necessary: a spanning 4-subset implies spans_r3
+        v = rng.normal(size=(6, 3)) + rng.normal(size=3) * rng.uniform(0, 2)
+        v /= np.linalg.norm(v, axis=1)[:, None]
+        q = conc._all_quads(6)
+        any4 = conc.positively_spanning(v[q[:, 0]], v[q[:, 1]], v[q[:, 2]], v[q[:, 3]],
+                                        0.0).any()
+        assert conc.spans_r3(v) or not any4
+
+
+def test_surface_defaults_to_collision_and_facets_to_mesh():
+    assert PlanConfig().surface == "collision"
+    facets = PlanConfig(sample_method="facets")
+    assert facets.surface == "mesh"
+    assert facets.replace(sample_method="even").surface == "collision"  # resolved again
+    assert PlanConfig().replace(sample_method="facets").surface == "mesh"
+    assert PlanConfig(surface="mesh").replace(sample_method="even").surface == "mesh"
+    assert PlanConfig(surface=None) == PlanConfig(surface="collision")
+    with pytest.raises(PlannerError, match="^sample_method = 'facets' is not available "
+                                           "with surface = 'collision'.*surface = 'mesh'"):
+        PlanConfig(surface="collision", sample_method="facets")
+    with pytest.raises(PlannerError):
+        PlanConfig(surface="collision").replace(sample_method="facets")
 
 
 def test_max_grasps_spreads_over_the_budget_by_default(objects):
@@ -495,7 +579,7 @@ def test_cli_plan_writes_the_grasp_csv(tmp_path, capsys):
     # stop the run, not the 0.5 s default cap on a busy machine)
     rc = main(["plan", "--object", "box", "--strategy", "medial_point", "--mu", "0.5",
                "--max-grasps", "25", "--max-iterations", "6", "--samples", "400",
-               "--time-limit", "60", "--seed", "3", "--out", str(out)])
+               "--time-limit", "60", "--seed", "3", "--surface", "mesh", "--out", str(out)])
     assert rc == 0
     text = capsys.readouterr().out
     assert re.search(r"grasps returned\s+25\s+\(found\)", text), text
@@ -505,7 +589,8 @@ def test_cli_plan_writes_the_grasp_csv(tmp_path, capsys):
     assert len(gs) == 25 and gs.strategy == "medial_point" and gs.seed == 3
     first = main(["plan", "--object", "box", "--strategy", "medial_point", "--mu", "0.5",
                   "--max-grasps", "25", "--max-iterations", "6", "--samples", "400",
-                  "--seed", "3", "--grasp-selection", "first", "--out", str(out) + "2"])
+                  "--seed", "3", "--grasp-selection", "first", "--surface", "mesh",
+                  "--out", str(out) + "2"])
     assert first == 0
     head = read_grasps(str(out) + "2")
     assert len(np.unique(head.concurrent, axis=0)) == 1  # the first point's first grasps
@@ -519,7 +604,7 @@ def test_cli_plan_writes_the_grasp_csv(tmp_path, capsys):
     ss = dict(zip(STREAMS, root.spawn(len(STREAMS)), strict=True))
     s = obj.surface_samples(400, "even", seed=stream_seed(ss["sample"]))
     ref = plan_grasps(obj, s, PlanConfig(strategy="medial_point", mu=0.5, max_grasps=25,
-                                         max_iterations=6, time_limit_s=60.0),
+                                         max_iterations=6, time_limit_s=60.0, surface="mesh"),
                       np.random.default_rng(ss["plan"]))
     assert np.array_equal(ref.indices, gs.indices)
     assert main(["plan", "--object", "box", "--mu", "-1", "--out", "-"]) == 2

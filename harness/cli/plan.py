@@ -1,10 +1,15 @@
 """`harness plan`: plan four-contact grasps on an object and write the grasp CSV.
 
-Every planner flag defaults to None and is filled from :class:`harness.planners.PlanConfig`
-(the one holder of planner defaults; ``--help`` prints them). ``--out`` is required:
+Every planner flag defaults to None and is filled from :mod:`harness.planners.config`
+(the one holder of planner defaults; ``--help`` prints them): PlanConfig's fields, except
+the budget, which is the CLI's (``CLI_*``: a deterministic number of concurrent points or
+candidates, at most CLI_MAX_GRASPS grasps spread over the points, the time limit only a
+safety cap; ``--time-limit`` alone gives seed 000's time budget). ``--out`` is required:
 ``--out FILE`` writes the CSV atomically, ``--out -`` writes it to stdout (the summary
-then goes to stderr, so the CSV can be piped). The sampler and the planner draw from
-independent streams, derived as for the task of a sweep (harness.experiment.pipeline).
+then goes to stderr, so the CSV can be piped; a reader that closes the pipe early, as
+``head`` does, ends the command quietly with exit 0, as Unix filters do; any other write
+error is one line and exit 2). The sampler and the planner draw from independent
+streams, derived as for the task of a sweep (harness.experiment.pipeline).
 """
 
 from __future__ import annotations
@@ -22,15 +27,27 @@ _FIELDS = {"strategy": "strategy", "mu": "mu", "time_limit": "time_limit_s",
            "enumerate_limit": "enumerate_limit", "medial_retries": "medial_retries"}
 
 
-def _defaults() -> dict:
-    """PlanConfig's dataclass defaults, read without importing numpy (fast --help)."""
-    import dataclasses
+def _config_module():
+    """harness.planners.config, loaded without importing numpy (fast --help): it imports
+    only the standard library and harness.core."""
     import importlib.util
+    import sys
+    if "harness.planners.config" in sys.modules:
+        return sys.modules["harness.planners.config"]
     spec = importlib.util.find_spec("harness.planners.config")
-    # harness.planners.config imports only the standard library and harness.core.errors.
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
-    return {f.name: f.default for f in dataclasses.fields(mod.PlanConfig)}
+    return mod
+
+
+def _defaults() -> dict:
+    """PlanConfig's dataclass defaults and the CLI's budget defaults (CLI_*)."""
+    import dataclasses
+    mod = _config_module()
+    d = {f.name: f.default for f in dataclasses.fields(mod.PlanConfig)}
+    d.update({k: getattr(mod, k) for k in dir(mod) if k.startswith("CLI_")})
+    d["DEFAULT_SURFACE"] = mod.DEFAULT_SURFACE
+    return d
 
 
 def register(sub) -> None:
@@ -53,17 +70,22 @@ def register(sub) -> None:
                     help="friction-cone half-angle in degrees, instead of --mu (seed 000: "
                          "--half-angle 10)")
     p.add_argument("--time-limit", type=float, default=None, metavar="S",
-                   help=f"wall-clock budget in seconds (default {d['time_limit_s']}; a safety "
-                        "cap when --max-iterations is given)")
+                   help="wall-clock cap in seconds (default "
+                        f"{d['CLI_TIME_LIMIT_S']:g}, a safety cap on the iteration budget; "
+                        "given without --max-iterations it is the budget itself, seed 000's "
+                        "protocol, not repeatable); if it stops a run early, stderr says so")
     p.add_argument("--max-grasps", type=int, default=None, metavar="N",
-                   help="return at most N grasps (default all); see --grasp-selection")
+                   help=f"return at most N grasps (default {d['CLI_MAX_GRASPS']}; 0 = all); "
+                        "see --grasp-selection and --grasps-per-point")
     p.add_argument("--grasp-selection", default=None, choices=("spread", "first"),
                    help="with --max-grasps: 'spread' = a uniform random N of all grasps the "
                         "budget finds (over many concurrent points), 'first' = the first N, "
                         f"stopping early (default {d['grasp_selection']})")
     p.add_argument("--max-iterations", type=int, default=None, metavar="N",
                    help="deterministic budget: concurrent points / random candidates "
-                        f"(default {d['max_iterations']}: time limit only)")
+                        f"(default {d['CLI_MAX_ITERATIONS']} points / "
+                        f"{d['CLI_RANDOM_ITERATIONS']} candidates, or none when only "
+                        "--time-limit is given; 0 = none: the time limit alone)")
     p.add_argument("--samples", type=int, default=None,
                    help=f"surface samples (default {d['samples']})")
     p.add_argument("--sample-method", default=None, choices=SAMPLE_METHOD_CHOICES,
@@ -73,7 +95,7 @@ def register(sub) -> None:
                    help="sample the object's mesh, or the collision surface (the boundary "
                         "of the union of its CoACD parts, what the simulation touches; "
                         "default CoACD parameters, cached / shipped) (default "
-                        f"{d['surface']})")
+                        f"{d['DEFAULT_SURFACE']}; mesh with --sample-method facets)")
     p.add_argument("--seed", type=int, default=0,
                    help="random seed; with the object, strategy and mu it seeds the task "
                         "as a sweep would (sampler and planner get independent streams; "
@@ -87,8 +109,12 @@ def register(sub) -> None:
                    help=f"concurrent: cap on cone members per point (default "
                         f"{d['max_members']}: no cap)")
     p.add_argument("--grasps-per-point", type=int, default=None, metavar="K",
-                   help="concurrent: keep a random K of each point's grasps (default "
-                        f"{d['grasps_per_point']}: all)")
+                   help="concurrent: keep a random K of each point's grasps, drawn until K "
+                        "are found (default "
+                        f"{-(-d['CLI_MAX_GRASPS'] // d['CLI_MAX_ITERATIONS'])} = the default "
+                        "--max-grasps / --max-iterations, so the grasps spread over the "
+                        "points; all (as in a sweep) when --max-iterations, --max-grasps or "
+                        "--time-limit is given; 0 = all)")
     p.add_argument("--enumerate-limit", type=int, default=None, metavar="N",
                    help="concurrent: a point with more member 4-subsets is sampled (N "
                         f"uniform draws) instead of enumerated (default {d['enumerate_limit']})")
@@ -100,16 +126,47 @@ def register(sub) -> None:
     p.set_defaults(handler=run)
 
 
+# Flags where 0 means "none" (no cap, no iteration budget).
+_ZERO_IS_NONE = ("max_grasps", "max_iterations", "grasps_per_point")
+
+
 def plan_config(args):
-    """The PlanConfig for parsed ``args`` (flags left out take the dataclass defaults)."""
+    """The PlanConfig for parsed ``args``: flags left out take PlanConfig's defaults, except
+    the budget (harness.planners.config CLI_*): an iteration budget with a generous safety
+    time cap unless only --time-limit is given, at most CLI_MAX_GRASPS grasps, and with no
+    budget flag at all max_grasps / max_iterations grasps per concurrent point."""
+    import math
+
     from harness.planners import PlanConfig
+    from harness.planners import config as pc
     from harness.planners.planner import half_angle_check
     values = {field: getattr(args, flag) for flag, field in _FIELDS.items()
               if getattr(args, flag) is not None}
+    for field in _ZERO_IS_NONE:
+        if values.get(field) == 0:
+            values[field] = None
     if args.half_angle is not None:
         values["mu"] = half_angle_check(args.half_angle)
     if args.no_prefilter:
         values["prefilter"] = False
+    strategy = values.get("strategy", pc.PlanConfig.strategy)
+    concurrent = strategy in pc.CONCURRENT_STRATEGIES
+    budget_given = any(f in values for f in ("max_iterations", "max_grasps", "time_limit_s"))
+    if "max_iterations" not in values and "time_limit_s" not in values:
+        values["max_iterations"] = (pc.CLI_MAX_ITERATIONS if concurrent
+                                    else pc.CLI_RANDOM_ITERATIONS)
+    # An iteration budget the user gives is not cut by the 0.5 s default: the time limit
+    # is then only a safety cap (and run() says when it fired).
+    if values.get("max_iterations") is not None and "time_limit_s" not in values:
+        values["time_limit_s"] = pc.CLI_TIME_LIMIT_S
+    if "max_grasps" not in values:
+        values["max_grasps"] = pc.CLI_MAX_GRASPS
+    if concurrent and not budget_given and "grasps_per_point" not in values:
+        # The all-default budget: CLI_MAX_GRASPS spread evenly over the points, each point
+        # stopping once its share is found. Any budget flag given: the sweep's semantics
+        # (PlanConfig's grasps_per_point), so `harness plan` and a one-task sweep with the
+        # same settings plan the same grasps.
+        values["grasps_per_point"] = math.ceil(values["max_grasps"] / values["max_iterations"])
     return PlanConfig(**values)
 
 
@@ -143,18 +200,79 @@ def run(args) -> int:
     st = gs.stats
     print(f"object {obj.name}  strategy {cfg.strategy}  mu {cfg.mu:.4g}  samples "
           f"{len(samples)} ({cfg.sample_method}, {cfg.surface})", file=info)
+    print(f"budget {budget_text(cfg)}", file=info)
     for label, key, val in stat_lines(st, cfg.strategy):
         val = f"{val:.3f}" if isinstance(val, float) else str(val)
         print(f"  {label:30s} {val:>14s}  ({key})", file=info)
     if len(gs) == 0:
         # An empty result is a result (exit 0), but say why and what would change it.
         print(f"harness plan: {empty_hint(st, cfg, len(samples))}", file=sys.stderr)
+    elif st.get("stopped_by") == "time_limit" and cfg.max_iterations is not None:
+        # The iteration budget was cut: say so (the result is not repeatable).
+        print(f"harness plan: {time_cap_line(st, cfg)}", file=sys.stderr)
     if args.out == "-":
-        frame.to_csv(sys.stdout, index=False, float_format=CSV_FLOAT_FORMAT)
-    else:
-        write_csv_atomic(frame, args.out)
-        print(f"wrote {len(gs)} grasp{'' if len(gs) == 1 else 's'} to {args.out}", file=info)
+        return _write_stdout(frame, CSV_FLOAT_FORMAT)
+    write_csv_atomic(frame, args.out)
+    print(f"wrote {len(gs)} grasp{'' if len(gs) == 1 else 's'} to {args.out}", file=info)
     return 0
+
+
+def _write_stdout(frame, float_format: str) -> int:
+    """The CSV on stdout. A reader that closed the pipe (``| head``) ends it quietly, exit
+    0, as Unix filters do; another write error (``> /dev/full``) is an OutputError (one
+    line, exit 2). Either way stdout is pointed at /dev/null first, so the interpreter's
+    final flush of the unwritten buffer raises nothing after we return."""
+    import errno
+    import os
+    import sys
+
+    from harness.core.errors import OutputError
+    try:
+        frame.to_csv(sys.stdout, index=False, float_format=float_format)
+        sys.stdout.flush()
+    except BrokenPipeError:
+        _silence_stdout(os)
+        return 0
+    except OSError as exc:
+        _silence_stdout(os)
+        why = os.strerror(exc.errno) if exc.errno else str(exc)
+        hint = " (disk full?)" if exc.errno == errno.ENOSPC else ""
+        raise OutputError(f"--out -: cannot write the CSV to stdout: {why}{hint}") from None
+    return 0
+
+
+def _silence_stdout(os) -> None:
+    import sys
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError):  # stdout without a file descriptor (captured in tests)
+        pass
+
+
+def budget_text(cfg) -> str:
+    """The budget in words: '16 concurrent points, <= 500 grasps (32 per point), time cap
+    60 s'."""
+    random = cfg.strategy in ("random4sp", "random")
+    what = "random candidates" if random else "concurrent points"
+    parts = [f"{cfg.max_iterations} {what}, time cap {cfg.time_limit_s:g} s"
+             if cfg.max_iterations is not None else f"time limit {cfg.time_limit_s:g} s"]
+    if cfg.max_grasps is not None:
+        parts.append(f"<= {cfg.max_grasps} grasps ({cfg.grasp_selection})")
+    if cfg.grasps_per_point is not None and not random:
+        parts.append(f"<= {cfg.grasps_per_point} per point")
+    return ", ".join(parts)
+
+
+def time_cap_line(stats: dict, cfg) -> str:
+    """One line: the time limit stopped an iteration budget early, and what to change."""
+    random = cfg.strategy in ("random4sp", "random")
+    what = "random candidates" if random else "concurrent points"
+    return (f"the time limit (--time-limit {cfg.time_limit_s:g} s) stopped planning after "
+            f"{stats.get('candidates', 0)} of {cfg.max_iterations} {what} "
+            "(--max-iterations); the result is not repeatable: raise --time-limit or lower "
+            "--max-iterations")
 
 
 # Printed labels of the planner's counters (harness.planners.planner documents the keys):
@@ -164,6 +282,7 @@ _CONCURRENT_LABELS = {
     "candidates": "concurrent points drawn",
     # medial_point: a centre that yields nothing is replaced, each replacement counted here
     "empty_points": "points with < 4 cone members",
+    "unspannable_points": "points whose lines cannot span",
     "prefilter_passed": "member 4-subsets tested",
     "centres_tried": "centres tried (with retries)",
     "centres_used": "medial centres giving grasps",
@@ -180,8 +299,9 @@ _COMMON_LABELS = {
     "time_s": "planning time (s)",
     "stopped_by": "stopped by",
 }
-_ORDER = ("candidates", "empty_points", "centres_tried", "centres_used", "prefilter_passed",
-          "fc_tested", "fc_passed", "found", "found_total", "time_s", "stopped_by")
+_ORDER = ("candidates", "empty_points", "unspannable_points", "centres_tried", "centres_used",
+          "prefilter_passed", "fc_tested", "fc_passed", "found", "found_total", "time_s",
+          "stopped_by")
 
 
 def stat_lines(stats: dict, strategy: str) -> list[tuple[str, str, object]]:

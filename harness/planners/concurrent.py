@@ -39,6 +39,7 @@ from harness.planners.planner import (
     STOP_TIME,
     GraspAccumulator,
     Planner,
+    quad_keys,
     random_quadruples,
     register_planner,
 )
@@ -48,6 +49,13 @@ SMALL_SET = 32  # up to this |V| all 4-subsets are tested in one array (C(32,4) 
 CHUNK_ELEMENTS = 1 << 17  # bound on (triples x |V|) per chunk in the large-set path
 MIN_DISTANCE_REL = 1e-9  # p closer than this * rho to a sample: no line direction
 SAMPLE_CHUNK = 1 << 16  # 4-subsets drawn per chunk when a point is sampled
+# grasps_per_point: the first chunk of draws (doubling up to SAMPLE_CHUNK), and the share of
+# an enumerable point's C(k, 4) that may be drawn before enumerating it instead. A draw
+# (random_quadruples + positively_spanning) costs ~4 enumerated subsets (1.0 vs 3.8 M/s
+# measured on the shared 2-core machine), so 1/16 of the subsets drawn is ~1/4 of one
+# enumeration, the most the early stop can add to a point that has fewer than ~16 K.
+K_FIRST_CHUNK = 1 << 10
+K_DRAW_FRACTION = 16
 
 
 @lru_cache(maxsize=SMALL_SET + 1)
@@ -77,6 +85,19 @@ def cone_membership(p: np.ndarray, points: np.ndarray, normals_out: np.ndarray,
     idx = np.flatnonzero(inside)
     v = d[idx] / dist[idx, None] * np.sign(cos[idx])[:, None]
     return idx, v
+
+
+def spans_r3(v: np.ndarray) -> bool:
+    """Whether the directions v (k, 3) positively span R^3, i.e. the origin lies strictly
+    inside their convex hull: necessary for any 4-subset of them to (a subset's cone is in
+    theirs), not sufficient (the six +-axes span, no 4 of them do). One qhull call."""
+    from scipy.spatial import ConvexHull, QhullError
+    try:
+        hull = ConvexHull(v)
+    except QhullError:  # flat (coplanar directions) or degenerate: no 3-D span
+        return False
+    # qhull's facets: n.x + offset <= 0 inside; at the origin the value is the offset.
+    return bool(np.all(hull.equations[:, 3] < -1e-12))
 
 
 def positively_spanning(v1, v2, v3, v4, lam_min: float) -> np.ndarray:
@@ -209,7 +230,8 @@ class ConcurrentPlanner(Planner):
         stats = dict(stats)
         medial = self.strategy == "medial_point"
         stats.update(candidates=0, prefilter_passed=0, empty_points=0, members_capped=0,
-                     points_sampled=0, spanning_estimate=0.0, cone_edges=cfg.cone_edges,
+                     points_sampled=0, points_k_drawn=0, unspannable_points=0,
+                     spanning_estimate=0.0, cone_edges=cfg.cone_edges,
                      mu_effective=mu_eff, max_members=cfg.max_members or 0,
                      grasps_per_point=cfg.grasps_per_point or 0,
                      enumerate_limit=cfg.enumerate_limit)
@@ -251,6 +273,11 @@ class ConcurrentPlanner(Planner):
         if len(idx) < 4:
             stats["empty_points"] += 1
             return 0, False
+        if not spans_r3(v):
+            # No 4-subset can positively span: skip the C(k, 4) tests (the l_shape's
+            # second near_cm point of seed 4 drew 2 M subsets, ~1 s, for nothing).
+            stats["unspannable_points"] += 1
+            return 0, False
         # Random order (and cap): diversity of the first grasps, deterministic by rng.
         order = rng.permutation(len(idx))
         if cfg.max_members is not None and len(order) > cfg.max_members:
@@ -258,22 +285,21 @@ class ConcurrentPlanner(Planner):
             stats["members_capped"] += 1
         idx, v = idx[order], v[order]
         total = comb(len(idx), 4)
+        if cfg.grasps_per_point is not None:
+            return self._point_k(p, idx, v, total, rng, deadline, acc, stats)
         if total <= cfg.enumerate_limit:
             chunks = spanning_quadruples(v, cfg.span_margin)
         else:
             stats["points_sampled"] += 1
             chunks = sampled_quadruples(v, cfg.span_margin, cfg.enumerate_limit, rng)
-        kept, spanning, tested, timed_out = [], 0, 0, False
+        spanning, tested, timed_out = 0, 0, False
         for quads, n_tested in chunks:
             stats["prefilter_passed"] += n_tested
             tested += n_tested
             spanning += len(quads)
-            if cfg.grasps_per_point is None:
-                acc.add(idx[quads], concurrent=p)
-                if acc.full:
-                    break
-            else:
-                kept.append(quads)
+            acc.add(idx[quads], concurrent=p)
+            if acc.full:
+                break
             if acc.time_up(deadline):  # safety cap, between chunks
                 timed_out = True
                 break
@@ -281,8 +307,88 @@ class ConcurrentPlanner(Planner):
             # Exact where enumerated; the sampled fraction times C(k, 4) where sampled.
             stats["spanning_estimate"] += (spanning if total <= cfg.enumerate_limit
                                            else spanning / max(tested, 1) * total)
-        if kept and not timed_out:
-            # A uniform random subset of this point's grasps, in generation order.
+        return spanning, timed_out
+
+    def _point_k(self, p, idx, v, total, rng, deadline, acc, stats):
+        """grasps_per_point = K: a uniform random K of the point's positively spanning
+        4-subsets (all of them if fewer), at no more than about one enumeration's cost.
+
+        Uniform draws, the first K distinct spanning ones kept (successive distinct
+        draws are a uniform sample without replacement), stop as soon as K are found:
+        about K / (spanning fraction) draws instead of all C(k, 4) subsets. Issue: the
+        old code enumerated (or drew enumerate_limit subsets for) the whole point before
+        picking K, and a time limit inside the point discarded everything (0 grasps
+        after 655,360 subsets of the l_shape's first near_cm point, where plain
+        enumeration kept 43,693). Where the draws do not reach K within
+        ``total / K_DRAW_FRACTION`` (few spanning subsets: a draw costs ~4 enumerated
+        subsets, so at most ~1/4 of an enumeration), an enumerable point is enumerated
+        and K picked from all of it, as before; a sampled point keeps drawing up to
+        enumerate_limit, as a plain sampled point does. A time limit inside the point
+        keeps what was found (as plain enumeration does).
+        """
+        cfg = self.config
+        k_want = cfg.grasps_per_point
+        lam = cfg.span_margin
+        sampled = total > cfg.enumerate_limit
+        if len(idx) <= SMALL_SET:  # one array of <= C(32, 4) subsets: enumerate
+            return self._enumerate_k(p, idx, v, total, rng, deadline, acc, stats)
+        budget = cfg.enumerate_limit if sampled else max(1, total // K_DRAW_FRACTION)
+        keys_found: list[np.ndarray] = []
+        quads_found: list[np.ndarray] = []
+        n_found, drawn, spanning_draws, timed_out = 0, 0, 0, False
+        chunk = K_FIRST_CHUNK
+        while drawn < budget and n_found < k_want:
+            size = min(chunk, budget - drawn)
+            q = np.sort(random_quadruples(rng, len(v), size), axis=1)
+            ok = positively_spanning(v[q[:, 0]], v[q[:, 1]], v[q[:, 2]], v[q[:, 3]], lam)
+            drawn += size
+            stats["prefilter_passed"] += size
+            q = q[ok]
+            spanning_draws += len(q)
+            if len(q):
+                keys = quad_keys(q, len(v))
+                _, first = np.unique(keys, return_index=True)
+                first.sort()
+                q, keys = q[first], keys[first]
+                if keys_found:
+                    new = ~np.isin(keys, np.concatenate(keys_found))
+                    q, keys = q[new], keys[new]
+                q, keys = q[: k_want - n_found], keys[: k_want - n_found]
+                keys_found.append(keys)
+                quads_found.append(q)
+                n_found += len(q)
+            if n_found < k_want and acc.time_up(deadline):
+                timed_out = True
+                break
+            chunk = min(2 * chunk, SAMPLE_CHUNK)
+        if n_found < k_want and not sampled and not timed_out:
+            # Few spanning subsets: enumerate them all (exact), as without the cap.
+            return self._enumerate_k(p, idx, v, total, rng, deadline, acc, stats)
+        if sampled:
+            stats["points_sampled"] += 1
+        if n_found >= k_want:
+            stats["points_k_drawn"] += 1
+        if not timed_out:
+            stats["spanning_estimate"] += spanning_draws / max(drawn, 1) * total
+        if n_found:
+            acc.add(idx[np.concatenate(quads_found)], concurrent=p)
+        return n_found, timed_out
+
+    def _enumerate_k(self, p, idx, v, total, rng, deadline, acc, stats):
+        """Every positively spanning 4-subset of the point, then a uniform random K of
+        them in generation order (the grasps_per_point path for points that have few)."""
+        cfg = self.config
+        kept, spanning, timed_out = [], 0, False
+        for quads, n_tested in spanning_quadruples(v, cfg.span_margin):
+            stats["prefilter_passed"] += n_tested
+            spanning += len(quads)
+            kept.append(quads)
+            if acc.time_up(deadline):  # safety cap, between chunks: keep what was found
+                timed_out = True
+                break
+        if not timed_out:
+            stats["spanning_estimate"] += spanning
+        if spanning:
             quads = np.concatenate(kept)
             if len(quads) > cfg.grasps_per_point:
                 pick = np.sort(rng.choice(len(quads), cfg.grasps_per_point, replace=False))

@@ -26,6 +26,9 @@ GRASP_SELECTIONS = ("spread", "first")
 # Where surface samples are drawn: the object's mesh, or the boundary of the union of its
 # convex collision parts (CoACD; harness.geometry.collision), what the simulation touches.
 SURFACES = ("mesh", "collision")
+# surface = None (the default) resolves to this, or to "mesh" for sample_method "facets"
+# (seed 000's facet centres are a mesh's: a union of hulls has no faces to decimate).
+DEFAULT_SURFACE = "collision"
 
 # One concurrent point whose members have more 4-subsets than this is not enumerated but
 # sampled: this many 4-subsets drawn uniformly (an unbiased sample of its positively
@@ -34,6 +37,18 @@ SURFACES = ("mesh", "collision")
 # (benchmarks/planners.py prints it), so one point costs at most ~0.2-0.35 s, under seed
 # 000's 0.5 s budget: a run always reaches more than one concurrent point's worth.
 ENUMERATE_LIMIT = 2_000_000
+
+# `harness plan`'s defaults for the flags it is not given (harness/cli/plan.py applies
+# them; docs/planners.md). A person at a terminal wants a bounded, repeatable answer in
+# seconds, spread over many concurrent points; PlanConfig's own defaults below are seed
+# 000's 0.5 s of everything, which on the l_shape wrote 48,905 grasps (21 MB) from one
+# concurrent point. Sweeps set their budgets in the TOML (experiments/*.toml) and keep
+# PlanConfig's defaults, so these change no sweep.
+CLI_MAX_ITERATIONS = 16        # concurrent points (uniform, near_cm, medial_point)
+CLI_RANDOM_ITERATIONS = 2000   # random 4-contact candidates (random4sp, random)
+CLI_MAX_GRASPS = 500           # grasps written; with no budget flag given, each point
+                               # keeps CLI_MAX_GRASPS / CLI_MAX_ITERATIONS (32) of its own
+CLI_TIME_LIMIT_S = 60.0        # safety cap, s, under an iteration budget
 
 
 class PlanConfigError(ConfigError, PlannerError):
@@ -57,12 +72,15 @@ class PlanConfig:
     samples:        surface samples the caller draws (ObjectModel.surface_samples).
     sample_method:  "even" (farthest-point, the default), "facets" (seed 000's facet
                     centres of a decimated mesh) or "random" (area-weighted).
-    surface:        "mesh" (sample the object's mesh) or "collision" (sample the boundary
-                    of the union of its CoACD parts, the geometry the simulation touches:
-                    on scans CoACD inflates 1-3 mm and bridges concavities, and mesh
-                    contacts become geometry mismatches; docs/planners.md). "collision"
-                    takes "even" or "random" samples (a union of hulls has no facets to
-                    decimate). Mass properties (centre of mass, rho) stay the mesh's.
+    surface:        "collision" (sample the boundary of the union of the CoACD parts, the
+                    geometry the simulation touches: on scans CoACD inflates 1-3 mm and
+                    bridges concavities, and mesh contacts become geometry mismatches;
+                    docs/planners.md) or "mesh" (sample the object's mesh). None (the
+                    default) resolves when built: "collision", or "mesh" when
+                    sample_method is "facets" (a union of hulls has no facets to
+                    decimate); the built config always holds "mesh" or "collision".
+                    "collision" with "facets" given explicitly is refused. Mass
+                    properties (centre of mass, rho) stay the mesh's.
     time_limit_s:   wall-clock budget, s; with max_iterations it is only a safety cap
                     (stats "stopped_by" = "time_limit" records that it fired).
     max_iterations: deterministic budget: concurrent points / random candidates; None =
@@ -92,7 +110,7 @@ class PlanConfig:
     cone_edges: int = 8
     samples: int = 800
     sample_method: str = "even"
-    surface: str = "mesh"
+    surface: str | None = None
     time_limit_s: float = 0.5
     max_iterations: int | None = None
     max_grasps: int | None = None
@@ -117,6 +135,12 @@ class PlanConfig:
             raise PlanConfigError(f"sample_method = {self.sample_method!r} is unknown; "
                                   f"{_suggest(str(self.sample_method), SAMPLE_METHODS)}"
                                   f"valid: {', '.join(SAMPLE_METHODS)}")
+        # Not a field (so neither in TOML nor in eq): whether surface was left to resolve,
+        # so that replace(sample_method=...) resolves it again.
+        object.__setattr__(self, "_surface_auto", self.surface is None)
+        if self.surface is None:
+            object.__setattr__(self, "surface", "mesh" if self.sample_method == "facets"
+                               else DEFAULT_SURFACE)
         if self.surface not in SURFACES:
             raise PlanConfigError(f"surface = {self.surface!r} is unknown; "
                                   f"{_suggest(str(self.surface), SURFACES)}valid: "
@@ -124,7 +148,8 @@ class PlanConfig:
         if self.surface == "collision" and self.sample_method == "facets":
             raise PlanConfigError("sample_method = 'facets' is not available with surface = "
                                   "'collision' (the parts' union has no facets to decimate); "
-                                  "valid there: even, random")
+                                  "use surface = 'mesh' (the default with facets) or "
+                                  "sample_method 'even' or 'random'")
         if self.grasp_selection not in GRASP_SELECTIONS:
             raise PlanConfigError(f"grasp_selection = {self.grasp_selection!r} is unknown; "
                                   f"valid: {', '.join(GRASP_SELECTIONS)}")
@@ -170,6 +195,8 @@ class PlanConfig:
             hint = _suggest(unknown[0], tuple(sorted(names)))
             raise PlanConfigError(f"{', '.join(unknown)}: unknown PlanConfig field(s); "
                                   f"{hint}valid: {', '.join(sorted(names))}")
+        if getattr(self, "_surface_auto", False) and "surface" not in changes:
+            changes["surface"] = None  # resolved again (facets -> mesh)
         return dataclasses.replace(self, **changes)
 
     def surface_samples(self, obj, seed: int, decomposition=None, clearance_m: float = 0.0):
