@@ -142,6 +142,64 @@ def test_remeshing_a_thin_plate_is_flagged(tmp_path):
     assert decompose(obj, cache_dir=tmp_path).volume_ratio <= VOLUME_RATIO_BAND[1]
 
 
+def _dented_box(dent: float):
+    """A 7 x 7 x 19 cm box, each face pushed in by ``dent`` x its unit size at the centre."""
+    import trimesh
+    m = trimesh.creation.box([1, 1, 1]).subdivide_to_size(0.2)
+    v = m.vertices.copy()
+    for ax in range(3):
+        on = np.abs(np.abs(v[:, ax]) - 0.5) < 1e-9
+        rest = [a for a in range(3) if a != ax]
+        depth = dent * np.exp(-np.sum(v[:, rest] ** 2, axis=1) / 0.05)
+        v[on, ax] -= np.sign(v[on, ax]) * depth[on]
+    return mesh_from_arrays(f"carton_{dent:g}", v * [0.07, 0.07, 0.19], m.faces)
+
+
+def test_nearly_convex_mesh_is_its_hull_without_coacd(tmp_path, monkeypatch):
+    import harness.geometry.decomposition as dec
+
+    def no_coacd(*args, **kwargs):
+        raise AssertionError("CoACD must not run on a mesh below the concavity threshold")
+
+    monkeypatch.setattr(dec, "_run_coacd", no_coacd)
+    obj = _dented_box(0.0025)  # dents 0.18-0.48 mm deep: concavity below 0.03
+    assert obj.mesh.is_watertight and obj.mesh.convex_hull.volume > 1.001 * obj.volume
+    assert dec.concavity(obj) < CoacdParams().threshold
+    lines = []
+    d = decompose(obj, progress=lines.append, cache_dir=tmp_path)
+    assert d.method == "convex" and d.n_parts == 1 and lines == []
+    assert _part_is_convex(*d.parts[0])
+    assert_arrays_close(d.parts_volume, obj.mesh.convex_hull.volume, rtol=1e-9)
+
+
+def test_concavity_is_coacd_s_measure(objects):
+    from harness.geometry.decomposition import COACD_RV_K, concavity
+    # exact hulls are 0; a deeper dent is more concave; the L's volume term in closed form
+    for name in ("box", "sphere", "cone"):
+        assert concavity(objects[name]) == 0.0
+    shallow, deep = concavity(_dented_box(0.0025)), concavity(_dented_box(0.03))
+    assert 0 < shallow < CoacdParams().threshold < deep
+    # L of 12 x 8 cm, 3 cm arms (area 0.0051 m^2), hull a pentagon of area 0.0081 m^2
+    # (test_fallback_is_the_hull_with_a_warning); CoACD's frame: the 12 cm side is 2.
+    obj = objects["l_shape"]
+    added = obj.mesh.convex_hull.volume - obj.volume
+    r_v = COACD_RV_K * np.cbrt(3 * added / (4 * np.pi)) * 2 / 0.12
+    assert concavity(obj) >= r_v - 1e-12
+    # invariant under scale (CoACD normalises the bounding box)
+    assert_arrays_close(concavity(load_object("l_shape", scale=0.5)), concavity(obj),
+                        rtol=1e-6)
+
+
+def test_large_input_is_decimated_for_coacd(objects):
+    lines = []
+    d = decompose(objects["torus"], CoacdParams(max_input_faces=1000, threshold=0.1),
+                  progress=lines.append, use_cache=False)
+    assert f"{objects['torus'].face_count} faces, decimated to" in lines[0]
+    assert d.method == "coacd" and all(_part_is_convex(*p) for p in d.parts)
+    hull_ratio = objects["torus"].mesh.convex_hull.volume / objects["torus"].volume
+    assert VOLUME_RATIO_BAND[0] <= d.volume_ratio < 1 + 0.2 * (hull_ratio - 1)
+
+
 # ---- determinism -----------------------------------------------------------------------
 @pytest.mark.parametrize("name, params", [("l_shape", CoacdParams()),
                                           ("torus", CoacdParams(threshold=0.1))])
@@ -248,7 +306,7 @@ def test_use_cache_false_reads_and_writes_nothing(objects, tmp_path):
     ("preprocess_mode", "yes"), ("preprocess_resolution", 5), ("resolution", 10),
     ("mcts_nodes", 0), ("mcts_iterations", 0), ("mcts_max_depth", 9), ("merge", 1),
     ("decimate", "no"), ("max_ch_vertex", 3), ("extrude", None), ("seed", -1),
-    ("seed", 2**32), ("seed", True),
+    ("seed", 2**32), ("seed", True), ("max_input_faces", 50), ("max_input_faces", -1),
 ])
 def test_invalid_params_name_the_field(field, value):
     with pytest.raises(ConfigError, match=field):
@@ -340,6 +398,71 @@ def test_parts_shifted_5cm_are_recomputed(objects, tmp_path):
     third = decompose(obj, cache_dir=tmp_path)
     assert third.origin == "computed"
     np.testing.assert_array_equal(third.parts[1][0], d.parts[1][0])
+
+
+def _forge(path, key, tmp_path, factor, recompute_ratio=True):
+    """Scale every part of a cache file about the mesh's box centre by ``factor`` and
+    re-save it the way harness.core.cache writes it (new checksum, metadata recomputed)."""
+    from harness.core.cache import ArrayCache
+    from harness.geometry.decomposition import _closed_volume
+    with np.load(path, allow_pickle=False) as z:
+        version = int(z["__version__"])
+        data = {k: z[k] for k in z.files if not k.startswith("__")}
+    n = int(data["n_parts"])
+    allv = np.vstack([data[f"v{i}"] for i in range(n)])
+    centre = (allv.min(axis=0) + allv.max(axis=0)) / 2
+    for i in range(n):
+        data[f"v{i}"] = centre + factor * (data[f"v{i}"] - centre)
+    if recompute_ratio:
+        total = sum(_closed_volume(data[f"v{i}"], data[f"f{i}"]) for i in range(n))
+        data["volume_ratio"] = np.array(total / float(data["mesh_volume"]))
+    assert ArrayCache("coacd", version).save(key, data, tmp_path)
+
+
+@pytest.mark.parametrize("recompute_ratio", [True, False])
+def test_forged_cache_with_shrunk_parts_is_recomputed(objects, tmp_path, recompute_ratio):
+    from harness.core.errors import DecompositionWarning
+    obj = objects["l_shape"]
+    d = decompose(obj, cache_dir=tmp_path)
+    path = cache_path(d.key, tmp_path)
+    _forge(path, d.key, tmp_path, 0.8, recompute_ratio)  # 0.512 x the volume, in bounds
+    clear_memory_cache()
+    with pytest.warns(DecompositionWarning, match="cached convex parts ignored.*volume"):
+        again = decompose(obj, cache_dir=tmp_path)
+    assert again.origin == "computed" and again.n_parts == d.n_parts
+    assert_arrays_close(again.volume_ratio, d.volume_ratio, rtol=1e-12)
+    clear_memory_cache()
+    assert decompose(obj, cache_dir=tmp_path).origin == "disk"  # overwritten, trusted
+
+
+def test_forged_hull_is_recomputed(objects, tmp_path):
+    from harness.core.errors import DecompositionWarning
+    obj = objects["cone"]
+    d = decompose(obj, cache_dir=tmp_path)
+    assert d.method == "convex"
+    _forge(cache_path(d.key, tmp_path), d.key, tmp_path, 0.99)  # 0.97 x: inside the band
+    clear_memory_cache()
+    with pytest.warns(DecompositionWarning, match="not the mesh's hull"):
+        assert decompose(obj, cache_dir=tmp_path).origin == "computed"
+
+
+def test_warned_out_of_band_result_loads_without_recomputing(tmp_path):
+    # a result that was out of the band when computed (and warned) is what it is: its
+    # file must load, not be recomputed on every load; the same file shrunk must not
+    from harness.core.errors import DecompositionWarning
+    m = load_object("l_shape").mesh
+    obj = mesh_from_arrays("thin_l", m.vertices * [1, 1, 0.01], m.faces)
+    params = CoacdParams(preprocess_mode="on", preprocess_resolution=20)
+    with pytest.warns(DecompositionWarning):
+        d = decompose(obj, params, progress=False, cache_dir=tmp_path)
+    assert d.volume_ratio > VOLUME_RATIO_BAND[1]
+    clear_memory_cache()
+    with pytest.warns(DecompositionWarning, match="volume is"):
+        assert decompose(obj, params, progress=False, cache_dir=tmp_path).origin == "disk"
+    _forge(cache_path(d.key, tmp_path), d.key, tmp_path, 0.9)
+    clear_memory_cache()
+    with pytest.warns(DecompositionWarning, match="cached convex parts ignored"):
+        assert decompose(obj, params, progress=False, cache_dir=tmp_path).origin == "computed"
 
 
 def test_file_of_another_mesh_is_recomputed(objects, tmp_path):

@@ -12,7 +12,8 @@ decomposition for 3D meshes with collision-aware concavity and tree search") and
   chord gap of its concave side, so the total exceeds the mesh volume and grows with the
   concavity threshold (see ``CoacdParams``); outside ``VOLUME_RATIO_BAND`` we warn.
 
-Convex meshes skip CoACD (``method="convex"``: the mesh's hull, one part); a CoACD error
+A mesh whose concavity (CoACD's own measure, :func:`concavity`) is already below the
+threshold skips CoACD (``method="convex"``: the mesh's hull, one part); a CoACD error
 or an empty result falls back to the object's convex hull (``method="convex_hull"``,
 with a warning), so a sweep never stops on one bad mesh.
 
@@ -21,9 +22,12 @@ version and this module's post-processing version. They are kept in memory and o
 through :mod:`harness.core.cache` (one ``.npz`` per key under ``$HARNESS_CACHE_DIR/coacd/``,
 default ``~/.cache/grasp-harness/coacd/``), written atomically so concurrent sweep workers
 never read half a file. A file is trusted only if it carries its own key, the mesh's hash
-and volume, a SHA-256 of its arrays that matches, and parts inside the mesh's bounding box;
-anything else (truncated, garbage, a pickle, parts moved, another mesh's file) is
-recomputed and overwritten.
+and volume, a SHA-256 of its arrays that matches, parts inside the mesh's bounding box and
+the checks of a computed result: the parts' volume ratio equals the recorded one and lies
+in ``VOLUME_RATIO_BAND`` unless that very ratio was warned about when it was computed (a
+hull must be the mesh's hull); anything else (truncated, garbage, a pickle, parts moved
+or scaled, another mesh's file) is recomputed and overwritten, with a
+DecompositionWarning when a file was there.
 
 Shipped parts: the real meshes in ``models/`` come with their default-parameter parts
 (``models/parts/<name>.npz``, made by ``models/decompose.py``), because a cold CoACD run
@@ -66,13 +70,18 @@ ORIGINS = ("computed", "shipped", "disk", "memory")
 # few per cent"). Below 1 means CoACD lost material (a part missing), above 1 the hulls
 # bridge concavities (thin walls, holes) and the collision shape is fatter than the mesh.
 VOLUME_RATIO_BAND = (0.97, 1.05)
-# A mesh whose hull is within this fraction of its own volume is treated as convex.
-CONVEX_VOLUME_RTOL = 1e-3
+# CoACD's volume term (cost.cpp ComputeRv): k * the radius of a ball of the volume the
+# hull adds, with k = 0.3 as CoACD's own call passes it (see ``concavity``).
+COACD_RV_K = 0.3
+# Hull surface points sampled for the hull -> mesh distance of ``concavity``.
+CONCAVITY_SAMPLES = 4000
 # Parts smaller than this fraction of the mesh volume are qhull slivers, not geometry.
 MIN_PART_VOLUME_FRACTION = 1e-6
 # Bump when the post-processing of CoACD's output or the stored fields change: old cache
 # files then miss. 2: checksum, mesh hash and bounds check (harness.core.cache).
-_CACHE_FORMAT = 2
+# 3: the volume ratio is stored and checked on load (band or the recorded warning);
+# the convexity test is CoACD's concavity; the input is decimated (max_input_faces).
+_CACHE_FORMAT = 3
 _CACHE = ArrayCache("coacd", _CACHE_FORMAT)
 # Precomputed parts shipped with the models: <models dir>/parts/<model name>.npz, the same
 # verified file format (the file's key is the model's name).
@@ -80,7 +89,11 @@ SHIPPED_SUBDIR = "parts"
 _SHIPPED = ArrayCache(SHIPPED_SUBDIR, _CACHE_FORMAT)
 # What a shipped file records besides a cache file's arrays: the request it answers.
 _SHIPPED_FIELDS = ("params_json", "coacd_version", "cache_key")
-_SAVED_FIELDS = ("mesh_hash", "method", "mesh_volume", "compute_s", "warnings", "n_parts")
+_SAVED_FIELDS = ("mesh_hash", "method", "mesh_volume", "compute_s", "warnings", "n_parts",
+                 "volume_ratio")
+# A stored volume ratio must equal the one recomputed from the stored parts to this
+# relative tolerance (the same float64 sums; only a changed part moves it).
+VOLUME_RATIO_RTOL = 1e-9
 # Cached parts may exceed the mesh's bounding box by this fraction of its largest extent
 # (CoACD's parts are hulls of points on the surface, so they stay inside up to round-off;
 # the built-ins' parts are within 2 % in test_decomposition). A file whose parts lie
@@ -103,9 +116,15 @@ class CoacdParams:
       (~45 parts) and 1.019 x (15 parts). 0.02 buys < 1 % more for 40 % more time.
       No part budget (``max_convex_hull``) by default: capping the cup at 24 parts
       put it at 1.079 x.
-    * ``mcts_iterations=60`` (CoACD: 150; README range 60-2000): the lower end of the
-      documented range. On the torus it gives the same 15 parts and volume as 150 in
-      ~60 % of the time; on the cup 48 instead of 43 parts, 1.028 instead of 1.019 x.
+    * ``mcts_iterations=20`` (CoACD: 150; README range 60-2000, our floor 20) and
+      ``max_input_faces=2000`` (ours: the mesh is decimated to 2,000 faces before CoACD),
+      measured 2026-12-21 on the loaded 2-core machine (benchmarks/decomposition.py,
+      old/new in one process): CoACD's time is its tree search, ~ iterations x the faces
+      every cut clips. On a 4,212-face duck 60 -> 20 iterations gave 37 -> 10 s at the
+      same 11 parts and 1.008 x; decimating to 1,500 faces 37 -> 4.7 s (9 parts, 1.010 x).
+      Torus: 14 -> 15 parts, 1.022 -> 1.020 x; cup 48 -> 44 parts, 1.028 -> 1.040 x.
+      ``resolution`` 2000 -> 1000 halved the duck's time too but moved the cup to 51
+      parts, so it stays (it is how finely CoACD measures concavity).
     * ``preprocess_mode="auto"``: CoACD remeshes (manifold preprocessing, which can
       inflate thin walls) only when the input is not 2-manifold; the built-ins and
       repaired watertight meshes skip it ("off" gave identical parts on them).
@@ -118,13 +137,14 @@ class CoacdParams:
     preprocess_resolution: int = 50
     resolution: int = 2000
     mcts_nodes: int = 20
-    mcts_iterations: int = 60
+    mcts_iterations: int = 20
     mcts_max_depth: int = 3
     merge: bool = True
     decimate: bool = False
     max_ch_vertex: int = 256
     extrude: bool = False
     seed: int = 0
+    max_input_faces: int = 2000    # ours, not CoACD's: decimate larger inputs first; 0 = never
 
     def __post_init__(self) -> None:
         validate.real(self, "threshold", 0.01, 1.0)
@@ -142,6 +162,10 @@ class CoacdParams:
             validate.boolean(self, name)
         validate.integer(self, "max_ch_vertex", 4, 100_000)
         validate.integer(self, "seed", 0, 2**32 - 1)  # CoACD takes an unsigned int
+        validate.integer(self, "max_input_faces", 0, 10_000_000)
+        if 0 < self.max_input_faces < 100:
+            raise ConfigError(f"max_input_faces = {self.max_input_faces} is out of range; "
+                              "allowed 0 (never decimate) or at least 100 faces")
 
 
 @dataclass(frozen=True, eq=False)
@@ -330,18 +354,22 @@ def _compute(obj, params: CoacdParams, key: str,
     mesh_volume = float(obj.volume)
     warnings: list[str] = []
     hull = _exact_hull(obj.vertices)
-    # The volume test decides: trimesh's is_convex only checks adjacent faces, so two
-    # convex bodies in one mesh (sharing a vertex, or apart) pass it.
-    if mesh.is_watertight and abs(_closed_volume(*hull) - mesh_volume) \
-            <= CONVEX_VOLUME_RTOL * mesh_volume:
+    # CoACD's own stopping test, applied to the whole mesh before any search: a mesh
+    # whose concavity is below the threshold is its hull (one part). CoACD would cut it
+    # anyway whenever its sampled estimate lands above (a 235-face carton: 15 parts).
+    # Not trimesh's is_convex: it checks adjacent faces only, so two convex bodies in one
+    # mesh (sharing a vertex, or apart) pass it; the volume term does not.
+    if concavity(obj, hull) < params.threshold:
         return _finish([hull], "convex", params, mesh_volume, warnings, key, t0)
     if not mesh.is_watertight:
         warnings.append(f"mesh {obj.name!r} is not watertight: its mass (and the volume "
                         "the parts are compared with) comes from its convex hull")
-    progress(f"CoACD: decomposing {obj.name!r} ({len(mesh.faces)} faces, threshold "
-             f"{params.threshold:g}); the result is cached for later runs")
+    vertices, faces = _coacd_input(mesh, params)
+    shrunk = f", decimated to {len(faces)}" if len(faces) < len(mesh.faces) else ""
+    progress(f"CoACD: decomposing {obj.name!r} ({len(mesh.faces)} faces{shrunk}, "
+             f"threshold {params.threshold:g}); the result is cached for later runs")
     try:
-        raw = _run_coacd(np.asarray(mesh.vertices, float), np.asarray(mesh.faces), params)
+        raw = _run_coacd(vertices, faces, params)
         error = "" if raw else "CoACD returned no parts"
     except Exception as exc:  # CoACD's C++ errors surface as Python exceptions
         raw, error = [], f"CoACD failed ({type(exc).__name__}: {exc})"
@@ -364,13 +392,101 @@ def _compute(obj, params: CoacdParams, key: str,
                    open_mesh=not mesh.is_watertight)
 
 
+def concavity(obj, hull: tuple[np.ndarray, np.ndarray] | None = None,
+              samples: int = CONCAVITY_SAMPLES) -> float:
+    """CoACD's concavity of the whole mesh against its convex hull (CoACD's units).
+
+    Wei et al. 2022, Eq. 4 as CoACD computes it: ``max(h_b, r_v)`` in CoACD's normalised
+    frame, where the bounding box's longest side is 2, so it compares with ``threshold``.
+
+    * ``h_b``: the Hausdorff distance between the mesh's surface and the hull's. Mesh ->
+      hull is exact at the mesh's vertices and face centroids (the depth of a point under a
+      convex surface is its smallest facet-plane distance); hull -> mesh is exact at the
+      hull's vertices and ``samples`` even points on it (harness's TriangleIndex, no rtree).
+    * ``r_v = 0.3 * (3 |V_hull - V_mesh| / 4 pi)^(1/3)`` (CoACD's ComputeRv): the radius of
+      a ball of the volume the hull adds. Only for watertight meshes (an open mesh has no
+      volume of its own; its mass already comes from the hull).
+
+    ``hull``: the mesh's hull as (vertices, faces) when already computed.
+    """
+    import trimesh
+    mesh = obj.mesh
+    hv, hf = hull if hull is not None else _exact_hull(obj.vertices)
+    lo, hi = np.asarray(obj.bounds, dtype=float)
+    scale = 2.0 / float(np.max(hi - lo))
+    hull_mesh = trimesh.Trimesh(hv, hf, process=False)
+    added = abs(_closed_volume(hv, hf) - float(obj.volume))
+    if mesh.is_watertight and added <= 1e-9 * float(obj.volume):
+        return 0.0  # the mesh is its hull
+    # mesh -> hull: every mesh point is inside the hull, so its distance to the hull's
+    # surface is its smallest facet-plane distance (blocks of points: bounded memory;
+    # a hull vertex of the mesh is 0 deep and skipped)
+    tri = hv[hf]
+    normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    normal /= np.linalg.norm(normal, axis=1, keepdims=True)
+    offset = np.einsum("ij,ij->i", normal, tri[:, 0])
+    verts = np.asarray(mesh.vertices, float)
+    inner = np.ones(len(verts), bool)
+    inner[np.unique(_hull_vertex_ids(verts, hv))] = False
+    pts = np.vstack([verts[inner], np.asarray(mesh.triangles_center)])
+    depth = 0.0
+    for i in range(0, len(pts), 1024):
+        block = offset[None, :] - pts[i:i + 1024] @ normal.T
+        depth = max(depth, float(block.min(axis=1).max()))
+    on_hull, _ = trimesh.sample.sample_surface_even(hull_mesh, samples, seed=0)
+    _, gap, _ = obj.surface_index.closest(np.vstack([hv, on_hull]))
+    h_b = max(depth, float(gap.max()))
+    r_v = 0.0
+    if mesh.is_watertight:
+        r_v = COACD_RV_K * float(np.cbrt(3.0 * added / (4.0 * np.pi)))
+    return max(h_b, r_v) * scale
+
+
+def _hull_vertex_ids(points: np.ndarray, hull_vertices: np.ndarray) -> np.ndarray:
+    """Indices of ``points`` that are (bit for bit) vertices of the hull."""
+    from scipy.spatial import cKDTree
+    d, i = cKDTree(points).query(hull_vertices)
+    return i[d == 0.0]
+
+
+def _coacd_input(mesh, params: CoacdParams) -> tuple[np.ndarray, np.ndarray]:
+    """The mesh CoACD gets: decimated to ``params.max_input_faces`` when larger.
+
+    CoACD's time grows with the faces it clips in every search step; quadric decimation
+    (fast-simplification) keeps the shape far inside the concavity threshold.
+    """
+    v = np.asarray(mesh.vertices, dtype=float)
+    f = np.asarray(mesh.faces, dtype=np.int64)
+    target = params.max_input_faces
+    if target == 0 or len(f) <= target:
+        return v, f
+    import fast_simplification
+    import trimesh
+    # A closed input must stay closed, or CoACD remeshes it (preprocess "auto"): measured
+    # on cracker_box at 2,000 faces (decimated with a pinched edge), 8 parts 1.068 x in
+    # 147 s against 11 parts 1.013 x from the full mesh. The first closed result of a few
+    # growing targets goes (cracker_box: 3,000); none closed (master_chef_can, genus > 0,
+    # 2k-8k tried): the full mesh.
+    for grow in (1.0, 1.5, 2.0, 3.0, 4.0):
+        n = int(grow * target)
+        if n >= len(f):
+            break
+        v2, f2 = fast_simplification.simplify(v, f, target_reduction=1.0 - n / len(f))
+        small = trimesh.Trimesh(v2, f2, process=True)
+        if small.is_watertight or not mesh.is_watertight:
+            return np.asarray(small.vertices, float), np.asarray(small.faces, np.int64)
+    return v, f
+
+
 def _run_coacd(vertices: np.ndarray, faces: np.ndarray, params: CoacdParams) -> list:
     import coacd
 
     coacd.set_log_level("error")  # CoACD logs every iteration at "info" by default
     mesh = coacd.Mesh(np.ascontiguousarray(vertices, dtype=np.double),
                       np.ascontiguousarray(faces, dtype=np.int32))
-    return coacd.run_coacd(mesh, **asdict(params))
+    kwargs = asdict(params)
+    kwargs.pop("max_input_faces")  # ours: applied before CoACD (_coacd_input)
+    return coacd.run_coacd(mesh, **kwargs)
 
 
 def convex_hull_fallback(obj, params: CoacdParams | None = None, reason: str = "",
@@ -458,6 +574,7 @@ def _part_arrays(result: ConvexDecomposition, obj) -> dict[str, np.ndarray]:
         "compute_s": np.array(result.compute_s),
         "warnings": np.array(result.warnings, dtype=str).reshape(-1),
         "n_parts": np.array(result.n_parts),
+        "volume_ratio": np.array(result.volume_ratio),
     }
     for i, (v, f) in enumerate(result.parts):
         arrays[f"v{i}"] = v
@@ -470,7 +587,15 @@ def _save(result: ConvexDecomposition, obj, cache_dir: str | Path | None) -> boo
 
 
 def _checker(obj, extra: tuple[str, ...] = ()) -> Callable[[dict[str, np.ndarray]], None]:
-    """Validation of a stored decomposition against ``obj`` (raises ValueError)."""
+    """Validation of a stored decomposition against ``obj`` (raises ValueError).
+
+    The checks a computed result passes, redone on the stored parts: they lie inside the
+    mesh's bounding box, and their volume ratio is the one recorded and either inside
+    ``VOLUME_RATIO_BAND`` or the very ratio a warning recorded when it was computed (so a
+    genuinely out-of-band result is not recomputed on every load); a hull ("convex",
+    "convex_hull") must be the mesh's hull. Parts scaled or swapped under a recomputed
+    checksum fail here (issue: parts x0.8, 0.51 x the mesh volume, passed before).
+    """
     box = np.asarray(obj.bounds, dtype=float)
     slack = BOUNDS_TOL_REL * float(np.max(box[1] - box[0]))
 
@@ -484,6 +609,7 @@ def _checker(obj, extra: tuple[str, ...] = ()) -> Callable[[dict[str, np.ndarray
         if n < 1 or sorted(z) != sorted(
                 [*_SAVED_FIELDS, *extra] + [f"{c}{i}" for i in range(n) for c in "vf"]):
             raise ValueError("unexpected arrays")
+        total = 0.0
         for i in range(n):
             v, f = z[f"v{i}"], z[f"f{i}"]
             if v.ndim != 2 or v.shape[1] != 3 or f.ndim != 2 or f.shape[1] != 3 \
@@ -492,6 +618,23 @@ def _checker(obj, extra: tuple[str, ...] = ()) -> Callable[[dict[str, np.ndarray
                 raise ValueError(f"malformed part {i}")
             if np.any(v < box[0] - slack) or np.any(v > box[1] + slack):
                 raise ValueError(f"part {i} lies outside the mesh's bounding box")
+            total += _closed_volume(v, f.astype(np.int64))
+        ratio, stored = total / vol, float(z["volume_ratio"])
+        if not abs(ratio - stored) <= VOLUME_RATIO_RTOL * abs(stored):
+            raise ValueError(f"parts' volume ratio {ratio:.6f} != the recorded {stored:.6f}")
+        method = str(z["method"])
+        if method in ("convex", "convex_hull"):
+            hull = _closed_volume(*_exact_hull(obj.vertices)) / vol
+            if not abs(ratio - hull) <= 1e-6 * hull:
+                raise ValueError(f"a {method!r} part of {ratio:.4f} x the mesh volume is not "
+                                 f"the mesh's hull ({hull:.4f} x)")
+            return
+        lo, hi = VOLUME_RATIO_BAND
+        warned = any(str(w).startswith(f"convex parts' volume is {stored:.3f} x")
+                     for w in z["warnings"])
+        if not lo <= ratio <= hi and not warned:
+            raise ValueError(f"parts' volume is {ratio:.3f} x the mesh volume, outside "
+                             f"[{lo}, {hi}], and no warning of it was recorded")
 
     return check
 
@@ -511,8 +654,17 @@ def _from_arrays(z: dict[str, np.ndarray], params: CoacdParams, key: str,
 
 def _load(obj, params: CoacdParams, key: str,
           cache_dir: str | Path | None) -> ConvexDecomposition | None:
-    z = _CACHE.load(key, cache_dir, _checker(obj))
-    return None if z is None else _from_arrays(z, params, key, "disk")
+    """The disk-cache file of ``key`` if it passes every check; a failing file warns."""
+    from harness.core.errors import CacheError
+    if not _CACHE.path(key, cache_dir).is_file():
+        return None
+    try:
+        z = _CACHE.read(key, cache_dir, _checker(obj))
+    except CacheError as exc:
+        _warnings.warn(f"cached convex parts ignored (recomputing): {exc}",
+                       DecompositionWarning, stacklevel=4)
+        return None
+    return _from_arrays(z, params, key, "disk")
 
 
 # ---------------------------------------------------------------------------------------
