@@ -97,7 +97,7 @@ def run(args) -> int:
         raise ConfigError(f"--limit must be >= 1, got {args.limit}")
     check_output_file(args.out)
     obj = load_object(args.object, scale=args.scale, density=scene.density)
-    _, grasps, streams = pipeline.load_grasp_table(args.grasps, obj)
+    _, grasps, streams = _load_grasps(args.grasps, obj, args.limit)
     if streams is not None and args.seed is None:
         # the shake stream of the task that planned these grasps (as in a sweep)
         shake = dataclasses.replace(shake, seed=pipeline.stream_seed(streams["shake"]))
@@ -114,6 +114,36 @@ def run(args) -> int:
           f"held {int(trials['held'].sum())}; statuses {counts}; wrote {args.out}")
     _explain_never_settled(trials, obj)
     return 0
+
+
+def _load_grasps(path: str, obj, limit: int | None):
+    """pipeline.load_grasp_table of the file's first ``limit`` rows only.
+
+    ``--limit 3`` on a 10^5-row file read and checked every row first (1.9 GB peak): the
+    header and the first rows are copied to a temporary file, which is read and
+    validated instead; an error names the user's file (rows are numbered the same).
+    """
+    import os
+    import tempfile
+
+    from harness.core.errors import HarnessError
+    from harness.experiment import pipeline
+    if limit is None or not os.path.isfile(path):
+        return pipeline.load_grasp_table(path, obj)
+    with tempfile.TemporaryDirectory(prefix="harness-shake-") as tmp:
+        head = os.path.join(tmp, os.path.basename(path))
+        try:
+            with open(path, "rb") as src, open(head, "wb") as dst:
+                for i, line in enumerate(src):
+                    if i > limit:
+                        break
+                    dst.write(line)
+        except OSError:  # unreadable: the full read says why, naming the file
+            return pipeline.load_grasp_table(path, obj)
+        try:
+            return pipeline.load_grasp_table(head, obj)
+        except HarnessError as exc:
+            raise type(exc)(str(exc).replace(head, str(path))) from None
 
 
 def _explain_never_settled(trials, obj) -> None:
