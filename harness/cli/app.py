@@ -39,7 +39,14 @@ def main(argv: list[str] | None = None) -> int:
 
     from harness.core.errors import ConfigError, HarnessError, HarnessWarning
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit:  # --help, or a usage error: argparse has written its text
+        try:
+            sys.stdout.flush()
+        except OSError:  # --help | head, --help > /dev/full: nothing more to say
+            _quiet_stdout()
+        raise
 
     shown: set[str] = set()
 
