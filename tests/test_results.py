@@ -114,3 +114,48 @@ def test_digest_detects_truncation_deletion_and_emptying(tmp_path):
     p.unlink()
     assert "is missing" in verify_files({"trials": p}, {"trials": d})
     assert "no file digests" in verify_files({"trials": p}, None)
+
+
+def test_folder_lock_is_reentrant_refuses_a_live_owner_and_takes_over_a_dead_one(tmp_path):
+    import json
+    import os
+    import socket
+    import subprocess
+    import sys
+    import warnings
+
+    from harness.core.errors import HarnessWarning
+    from harness.experiment.results import LOCK, FolderBusyError, folder_lock, lock_owner
+    out = tmp_path / "new"
+    with folder_lock(out) as path:
+        assert json.loads(path.read_text())["pid"] == os.getpid()
+        assert plan_folder(out, "cfg").mode == "new"  # the lock is not a result file
+        with pytest.raises(OutputFolderError, match="does not exist"):
+            plan_folder(out, "cfg", resume=True)  # as if the lock had not created it
+        with folder_lock(out):  # re-entrant: the CLI holds it across run_sweep
+            pass
+        assert path.is_file()
+    assert not out.exists()  # the lock was all the folder held: removed with it
+    # a live owner (another process of this host) is refused, naming its pid
+    live = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        out.mkdir()
+        (out / LOCK).write_text(json.dumps({"pid": live.pid, "host": socket.gethostname(),
+                                            "since": "now"}))
+        assert lock_owner(out)["pid"] == live.pid
+        with pytest.raises(FolderBusyError, match=f"another sweep \\(pid {live.pid}, since"):
+            with folder_lock(out):
+                pass
+    finally:
+        live.kill()
+        live.wait()
+    # now dead: taken over with a warning, released after
+    assert lock_owner(out) is None
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        with folder_lock(out) as path:
+            assert json.loads(path.read_text())["pid"] == os.getpid()
+    assert [str(w.message) for w in caught if issubclass(w.category, HarnessWarning)] == [
+        f"{out}: taking over the lock of a sweep that is no longer running "
+        f"(pid {live.pid}, since now)"]
+    assert not (out / LOCK).exists()
