@@ -300,6 +300,22 @@ def test_points_that_cannot_span_are_skipped(rng):
         assert conc.spans_r3(v) or not any4
 
 
+def test_skipping_points_that_cannot_span_changes_no_grasp(monkeypatch):
+    """The skip consumes the random numbers the skipped tests would have: the same grasps
+    as testing every point (so no sweep's grasps change), in less time."""
+    obj = load_object("box")
+    s = obj.surface_samples(300, "even", seed=0)
+    cfg = PlanConfig(strategy="uniform", max_iterations=12, max_grasps=60,
+                     enumerate_limit=2000, time_limit_s=600.0)
+    fast = plan_grasps(obj, s, cfg, np.random.default_rng(0))
+    assert fast.stats["unspannable_points"] > 0, fast.stats
+    monkeypatch.setattr(conc, "spans_r3", lambda v: True)
+    slow = plan_grasps(obj, s, cfg, np.random.default_rng(0))
+    assert slow.stats["unspannable_points"] == 0
+    assert np.array_equal(fast.indices, slow.indices) and len(fast) == 60
+    assert fast.stats["prefilter_passed"] < slow.stats["prefilter_passed"]
+
+
 def test_surface_defaults_to_collision_and_facets_to_mesh():
     assert PlanConfig().surface == "collision"
     facets = PlanConfig(sample_method="facets")

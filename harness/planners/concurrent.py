@@ -273,11 +273,6 @@ class ConcurrentPlanner(Planner):
         if len(idx) < 4:
             stats["empty_points"] += 1
             return 0, False
-        if not spans_r3(v):
-            # No 4-subset can positively span: skip the C(k, 4) tests (the l_shape's
-            # second near_cm point of seed 4 drew 2 M subsets, ~1 s, for nothing).
-            stats["unspannable_points"] += 1
-            return 0, False
         # Random order (and cap): diversity of the first grasps, deterministic by rng.
         order = rng.permutation(len(idx))
         if cfg.max_members is not None and len(order) > cfg.max_members:
@@ -285,6 +280,13 @@ class ConcurrentPlanner(Planner):
             stats["members_capped"] += 1
         idx, v = idx[order], v[order]
         total = comb(len(idx), 4)
+        if not spans_r3(v):
+            # No 4-subset can positively span: skip the C(k, 4) tests (the l_shape's
+            # second near_cm point of seed 4 drew 2 M subsets, ~1 s, for nothing).
+            stats["unspannable_points"] += 1
+            if cfg.grasps_per_point is None and total > cfg.enumerate_limit:
+                _skip_draws(rng, len(idx), cfg.enumerate_limit)
+            return 0, False
         if cfg.grasps_per_point is not None:
             return self._point_k(p, idx, v, total, rng, deadline, acc, stats)
         if total <= cfg.enumerate_limit:
@@ -395,6 +397,17 @@ class ConcurrentPlanner(Planner):
                 quads = quads[pick]
             acc.add(idx[quads], concurrent=p)
         return spanning, timed_out
+
+
+def _skip_draws(rng: np.random.Generator, k: int, draws: int) -> None:
+    """Consume exactly the random numbers sampled_quadruples(v (k, 3), draws) would, without
+    testing anything (~1/12 of its time): skipping a point that cannot span then leaves
+    the Generator where it was before the skip existed, so every later point, and every
+    sweep's grasps, are unchanged."""
+    for s in range(0, int(draws), SAMPLE_CHUNK):
+        size = min(SAMPLE_CHUNK, int(draws) - s)
+        for j in range(4):  # random_quadruples: one bounded draw per column
+            rng.integers(0, k - j, size=size)
 
 
 def sampled_quadruples(v: np.ndarray, lam_min: float, draws: int, rng: np.random.Generator):
