@@ -131,7 +131,7 @@ def main(argv=None) -> int:
         print(f"  {n:10s} {st['grasps_' + n]:7d} / {st['scored_' + n]:6d} / "
               f"{st['feasible_' + n]:6d}   plan {plan_times[n]:.1f} s")
     print("  planner: concurrent points / stopped by: " + "; ".join(
-        f"{o.name} {g.stats.get('candidates')} / {g.stats.get('stopped_by')}"
+        f"{o.name} {g.get('candidates')} / {g.get('stopped_by')}"
         for o, g in zip(objects, planned, strict=True)))
     levels = ", ".join(f"{lv} objects {st[f'anchors_level_{lv}']}"
                        for lv in range(len(objects), 1, -1) if f"anchors_level_{lv}" in st)

@@ -252,6 +252,39 @@ def test_lazy_scoring_scores_only_matched_grasps(rng):
     assert_arrays_close([c.min_eps for c in res.common], [c.min_eps for c in eager.common])
 
 
+def test_sets_of_sample_indices_give_the_search_of_their_coordinates(rng):
+    # FeasibleSet.from_samples keeps contacts as sample indices (what a planner's grasps
+    # are); gathered, they are the coordinates, and the search finds the same answer.
+    cfg = CommonConfig(mu=MU, q_min=0.02)
+    samples, normals = _ellipsoid_grasps(rng, 60)  # 240 surface samples
+    samples, normals = samples.reshape(-1, 3), normals.reshape(-1, 3)
+    idx = np.array([rng.choice(len(samples), 4, replace=False) for _ in range(300)])
+    dense = FeasibleSet("a", samples[idx], normals[idx])
+    lazy = FeasibleSet.from_samples("a", idx, samples, normals)
+    assert len(lazy) == 300 and lazy.points.shape == (300, 4, 3)
+    assert np.asarray(lazy.points).tobytes() == dense.points.tobytes()
+    assert lazy.normals[7].tobytes() == dense.normals[7].tobytes()
+    assert lazy.points[5:9].tobytes() == dense.points[5:9].tobytes()
+    rot = Rotation.random(random_state=int(rng.integers(1 << 31))).as_matrix()
+    t = rng.normal(size=3) * 0.2
+    p2, n2 = samples @ rot.T + t, normals @ rot.T
+    moved = FeasibleSet.from_samples("b", idx[::-1], p2, n2)
+    body = [_body(0.05), SimpleNamespace(center_mass=t, rho=0.05)]
+
+    def score_of(sets):
+        return lambda k, rows: epsilon_l1_of(body[k], sets[k].points[rows],
+                                             sets[k].normals[rows], MU, 8)
+
+    runs = []
+    for sets in ([dense, FeasibleSet("b", p2[idx[::-1]], n2[idx[::-1]])], [lazy, moved]):
+        r = find_common(sets, cfg, score=score_of(sets))
+        runs.append(([(c.anchor, c.matches, c.eps) for c in r.common + r.cover],
+                     {k: v for k, v in r.stats.items() if not k.startswith("time")}))
+    assert runs[0] == runs[1] and len(runs[0][0]) > 1
+    with pytest.raises(ConfigError, match="indices must be in"):
+        FeasibleSet.from_samples("c", idx + len(samples), samples, normals)
+
+
 def test_lazy_levels_give_the_greedy_cover_over_every_configuration(rng):
     # An ellipsoid's grasps, a moved copy, and two copies perturbed by ~1.5 % (each grasp
     # of those is within the tolerance or not): anchors at levels 4, 3 and 2.

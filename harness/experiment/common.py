@@ -195,17 +195,22 @@ def _streams(seed: int, name: str) -> list[np.random.SeedSequence]:
 
 def feasible_sets(objects: Sequence, plan, task: CommonTaskConfig,
                   progress: Callable[[str], None] | None = None
-                  ) -> tuple[list[FeasibleSet], list, dict]:
-    """Plan each object's candidate set -> (FeasibleSets with eps unknown, GraspSets, times).
+                  ) -> tuple[list[FeasibleSet], list[dict], dict]:
+    """Plan each object's candidate set -> (FeasibleSets with eps unknown, the planner's
+    stats per object, times).
 
     plan: a harness.planners.PlanConfig (its max_grasps is set to grasps_per_object and
     grasp_selection to "spread", so the set covers every concurrent point of the budget).
+    Each set keeps its grasps as sample indices (FeasibleSet.from_samples: 8 bytes a grasp
+    instead of 192 for float64 points and normals) when the GraspSet's contacts are its
+    samples gathered by its indices, as the planners give them (checked; otherwise the
+    coordinates are kept); the GraspSets themselves are not kept.
     """
     from harness.planners import plan_grasps
     say = progress or (lambda s: None)
     plan = plan.replace(max_grasps=task.grasps_per_object, grasp_selection="spread")
     budgets = dict(task.plan_times_s)
-    sets, grasps, times = [], [], {}
+    sets, stats, times = [], [], {}
     for obj in objects:
         s_samp, s_plan, _ = _streams(task.seed, obj.name)
         t0 = time.perf_counter()
@@ -216,9 +221,33 @@ def feasible_sets(objects: Sequence, plan, task: CommonTaskConfig,
         times[obj.name] = time.perf_counter() - t0
         say(f"plan {obj.name}: {len(gs)} grasps in {times[obj.name]:.1f} s "
             f"({gs.stats.get('stopped_by', '')})")
-        sets.append(FeasibleSet(obj.name, gs.points, gs.normals))
-        grasps.append(gs)
-    return sets, grasps, times
+        sets.append(_compact_set(obj.name, gs, samples))
+        stats.append(dict(gs.stats))
+        del gs
+    return sets, stats, times
+
+
+def _compact_set(name: str, gs, samples) -> FeasibleSet:
+    """``gs`` as a FeasibleSet of sample indices when its contacts are exactly the samples
+    its indices name (the same float64 values, so nothing downstream changes), else of
+    its coordinates."""
+    sp = np.asarray(samples.points, float)
+    sn = np.asarray(samples.normals, float)
+    idx = np.asarray(gs.indices)
+    if idx.size and idx.min() >= 0 and idx.max() < len(sp):
+        c = FeasibleSet.from_samples(name, idx, sp, sn)
+        if all(_same_blocks(dense, lazy) for dense, lazy in ((gs.points, c.points),
+                                                             (gs.normals, c.normals))):
+            return c
+    return FeasibleSet(name, gs.points, gs.normals)
+
+
+def _same_blocks(dense: np.ndarray, lazy, block: int = 1 << 16) -> bool:
+    """dense == lazy bit for bit, compared block by block (no full gathered copy)."""
+    if len(dense) != len(lazy):
+        return False
+    return all(np.asarray(lazy[lo:lo + block]).tobytes() == dense[lo:lo + block].tobytes()
+               for lo in range(0, len(dense), block))
 
 
 # How a hint names the settings a user can change: `harness common`'s flags, or the keys
@@ -264,9 +293,7 @@ def run_common(objects: Sequence, plan, search: CommonConfig,
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
     if sets is None:
-        planned = feasible_sets(objects, plan, task, progress)
-        sets, plan_times = planned[0], planned[2]
-        del planned  # the GraspSets' indices and concurrent points are not needed
+        sets, _, plan_times = feasible_sets(objects, plan, task, progress)
         timings.update({f"plan_{k}_s": v for k, v in plan_times.items()})
     timings["plan_s"] = time.perf_counter() - t0
     cone_edges = int(plan.cone_edges)

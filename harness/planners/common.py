@@ -314,15 +314,18 @@ def feature_pass(points, normals, distance_tol: float
     grasps) and with each grasp's face areas and edges computed once for both. Returns
     (features (G, 18), orders (G, 4) int8, near-tie rows (K,) int32, near-tie orders (K,)
     uint8 codes relative to the canonical order: see :meth:`QuerySide.features`).
+    points, normals may be :class:`SampledContacts` (gathered one block at a time).
     """
-    points = np.asarray(points, float).reshape(-1, 4, 3)
-    normals = np.asarray(normals, float).reshape(len(points), 4, 3)
+    if not isinstance(points, SampledContacts):
+        points = np.asarray(points, float).reshape(-1, 4, 3)
+        normals = np.asarray(normals, float).reshape(len(points), 4, 3)
     g = len(points)
     feats = np.empty((g, FEATURE_DIM))
     canon = np.empty((g, 4), np.int8)
     rows, codes = [], []
     for lo, hi in _blocks(g):
-        p, n = points[lo:hi], normals[lo:hi]
+        p = np.asarray(points[lo:hi], float).reshape(-1, 4, 3)
+        n = np.asarray(normals[lo:hi], float).reshape(-1, 4, 3)
         orders = _oriented_orders(p)
         area, ratio = _order_keys(p, orders)
         c = _canonical_choice(p, n, orders, area, ratio)
@@ -366,34 +369,87 @@ def within_tolerance(fa: np.ndarray, fb: np.ndarray, config: CommonConfig) -> np
 # ---------------------------------------------------------------------------------------
 # the join
 # ---------------------------------------------------------------------------------------
+class SampledContacts:
+    """(G, 4, 3) contact coordinates kept as sample indices: ``table[indices]`` on demand.
+
+    table: (S, 3) the object's surface samples (points or normals); indices: (G, 4) the
+    sample of each contact. Indexing (``c[rows]``, ``c[row]``, ``c[lo:hi]``) and
+    ``np.asarray(c)`` give the gathered float64 values, the very numbers a planner's
+    GraspSet holds (it gathers them from the same samples), at 8 bytes a grasp (int16
+    indices) instead of 96: 300,000 grasps of four objects keep 10 MB, not 230 MB.
+    """
+
+    def __init__(self, table: np.ndarray, indices: np.ndarray) -> None:
+        self.table = np.ascontiguousarray(table, dtype=float).reshape(-1, 3)
+        idx = np.asarray(indices).reshape(-1, 4)
+        dtype = np.int16 if len(self.table) <= np.iinfo(np.int16).max else np.int32
+        if len(idx) and (idx.min() < 0 or idx.max() >= len(self.table)):
+            raise ConfigError(f"contact indices must be in [0, {len(self.table)}); got "
+                              f"[{idx.min()}, {idx.max()}]")
+        self.indices = idx.astype(dtype)
+
+    def __len__(self) -> int:
+        return len(self.indices)
+
+    @property
+    def shape(self) -> tuple[int, int, int]:
+        return (len(self.indices), 4, 3)
+
+    def __getitem__(self, key) -> np.ndarray:
+        return self.table[self.indices[key]]
+
+    def __array__(self, dtype=None, copy=None) -> np.ndarray:
+        out = self.table[self.indices]
+        return out if dtype is None else out.astype(dtype, copy=False)
+
+
 @dataclass(frozen=True, eq=False)
 class FeasibleSet:
     """The grasps of one object that may take part in a common grasp.
 
-    points, normals: (G, 4, 3), object frame (m) and outward unit normals.
+    points, normals: (G, 4, 3), object frame (m) and outward unit normals: arrays, or
+        :class:`SampledContacts` (:meth:`from_samples`) that gather them on demand.
     eps: (G,) eps_l1 of each grasp, NaN where not scored yet (the search scores lazily
         through its ``score`` callback and keeps only eps >= q_min).
     """
 
     name: str
-    points: np.ndarray
-    normals: np.ndarray
+    points: np.ndarray | SampledContacts
+    normals: np.ndarray | SampledContacts
     eps: np.ndarray | None = None
 
     def __post_init__(self) -> None:
-        pts = np.asarray(self.points, float).reshape(-1, 4, 3)
-        nrm = np.asarray(self.normals, float).reshape(len(pts), 4, 3)
+        sampled = (isinstance(self.points, SampledContacts),
+                   isinstance(self.normals, SampledContacts))
+        if any(sampled) and not all(sampled):
+            raise ConfigError("points and normals must both be SampledContacts or both "
+                              "arrays")
+        pts, nrm = self.points, self.normals
+        if not all(sampled):
+            pts = np.asarray(pts, float).reshape(-1, 4, 3)
+            nrm = np.asarray(nrm, float).reshape(len(pts), 4, 3)
+        elif len(pts) != len(nrm):
+            raise ConfigError(f"{len(pts)} grasps of points but {len(nrm)} of normals")
         eps = (np.full(len(pts), np.nan) if self.eps is None
                else np.asarray(self.eps, float).reshape(len(pts)))
         object.__setattr__(self, "points", pts)
         object.__setattr__(self, "normals", nrm)
         object.__setattr__(self, "eps", eps)
 
+    @classmethod
+    def from_samples(cls, name: str, indices: np.ndarray, sample_points: np.ndarray,
+                     sample_normals: np.ndarray, eps: np.ndarray | None = None
+                     ) -> FeasibleSet:
+        """A set whose contacts are surface samples: indices (G, 4) into sample_points /
+        sample_normals (S, 3) (object frame, m; outward unit normals)."""
+        return cls(name, SampledContacts(sample_points, indices),
+                   SampledContacts(sample_normals, indices), eps)
+
     def __len__(self) -> int:
         return len(self.points)
 
 
-JOIN_BLOCK = 1 << 20  # join candidates given the exact test at a time (bounds its gathers)
+JOIN_BLOCK = 1 << 17  # join candidates given the exact test at a time (~60 MB of gathers)
 
 
 @dataclass(frozen=True, eq=False)
