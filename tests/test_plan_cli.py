@@ -121,16 +121,19 @@ def test_facets_samples_the_mesh_and_collision_with_facets_is_one_line(tmp_path,
 @pytest.mark.slow
 def test_stdout_closed_by_the_reader_ends_quietly(tmp_path):
     """`harness plan --out - | head -c1`: the reader stops early, so the command ends as a
-    Unix filter does: exit 0, nothing but the summary on stderr, no traceback."""
+    Unix tool killed by SIGPIPE does (141, harness.cli.app's convention for every
+    command), nothing but the summary on stderr, no traceback. The default output (~200
+    kB) is larger than a pipe's buffer, so the write does fail."""
     err = tmp_path / "err.txt"
-    script = (f"set -o pipefail; {sys.executable} -m harness.cli plan --object box --out - "
-              f"2>{err} | head -c1 >/dev/null; echo \"rc=${{PIPESTATUS[0]}}\"")
+    script = (f"{sys.executable} -m harness.cli plan --object box --out - 2>{err} "
+              "| head -c1 >/dev/null; echo \"rc=${PIPESTATUS[0]}\"")
     res = subprocess.run(["bash", "-c", script], capture_output=True, text=True,
                          timeout=300)
-    assert res.stdout.strip() == "rc=0", (res.stdout, err.read_text())
     text = err.read_text()
+    assert res.stdout.strip() == "rc=141", (res.stdout, text)
     assert "Traceback" not in text and "Exception ignored" not in text, text
-    assert "error" not in text, text
+    assert "BrokenPipe" not in text and " error: " not in text, text
+    assert "stopped by" in text  # the summary went to stderr, before the CSV
 
 
 @pytest.mark.slow
@@ -143,7 +146,7 @@ def test_stdout_that_cannot_be_written_is_one_line_exit_2():
                              timeout=300)
     assert res.returncode == 2, res.stderr
     assert "Traceback" not in res.stderr and "Exception ignored" not in res.stderr
-    errors = [x for x in res.stderr.splitlines() if "error" in x]
+    errors = [x for x in res.stderr.splitlines() if " error: " in x]
     assert len(errors) == 1, res.stderr
-    assert errors[0].startswith("harness plan: error: --out -: cannot write the CSV")
-    assert "No space left on device" in errors[0]
+    assert errors[0].startswith("harness plan: error: cannot write standard output: No "
+                                "space left on device"), errors[0]

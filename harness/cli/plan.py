@@ -7,9 +7,10 @@ candidates, at most CLI_MAX_GRASPS grasps spread over the points, the time limit
 safety cap; ``--time-limit`` alone gives seed 000's time budget). ``--out`` is required:
 ``--out FILE`` writes the CSV atomically, ``--out -`` writes it to stdout (the summary
 then goes to stderr, so the CSV can be piped; a reader that closes the pipe early, as
-``head`` does, ends the command quietly with exit 0, as Unix filters do; any other write
-error is one line and exit 2). The sampler and the planner draw from independent
-streams, derived as for the task of a sweep (harness.experiment.pipeline).
+``head`` does, ends the command quietly with 141, the status of a process killed by
+SIGPIPE, and any other write error is one line and exit 2: harness.cli.app). The
+sampler and the planner draw from independent streams, derived as for the task of a
+sweep (harness.experiment.pipeline).
 """
 
 from __future__ import annotations
@@ -211,44 +212,13 @@ def run(args) -> int:
         # The iteration budget was cut: say so (the result is not repeatable).
         print(f"harness plan: {time_cap_line(st, cfg)}", file=sys.stderr)
     if args.out == "-":
-        return _write_stdout(frame, CSV_FLOAT_FORMAT)
+        # A closed pipe or a full disk is harness.cli.app's to report (quiet 141 / one
+        # line, exit 2), the same for every command writing to stdout.
+        frame.to_csv(sys.stdout, index=False, float_format=CSV_FLOAT_FORMAT)
+        return 0
     write_csv_atomic(frame, args.out)
     print(f"wrote {len(gs)} grasp{'' if len(gs) == 1 else 's'} to {args.out}", file=info)
     return 0
-
-
-def _write_stdout(frame, float_format: str) -> int:
-    """The CSV on stdout. A reader that closed the pipe (``| head``) ends it quietly, exit
-    0, as Unix filters do; another write error (``> /dev/full``) is an OutputError (one
-    line, exit 2). Either way stdout is pointed at /dev/null first, so the interpreter's
-    final flush of the unwritten buffer raises nothing after we return."""
-    import errno
-    import os
-    import sys
-
-    from harness.core.errors import OutputError
-    try:
-        frame.to_csv(sys.stdout, index=False, float_format=float_format)
-        sys.stdout.flush()
-    except BrokenPipeError:
-        _silence_stdout(os)
-        return 0
-    except OSError as exc:
-        _silence_stdout(os)
-        why = os.strerror(exc.errno) if exc.errno else str(exc)
-        hint = " (disk full?)" if exc.errno == errno.ENOSPC else ""
-        raise OutputError(f"--out -: cannot write the CSV to stdout: {why}{hint}") from None
-    return 0
-
-
-def _silence_stdout(os) -> None:
-    import sys
-    try:
-        devnull = os.open(os.devnull, os.O_WRONLY)
-        os.dup2(devnull, sys.stdout.fileno())
-        os.close(devnull)
-    except (OSError, ValueError):  # stdout without a file descriptor (captured in tests)
-        pass
 
 
 def budget_text(cfg) -> str:
