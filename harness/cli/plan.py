@@ -56,7 +56,10 @@ def register(sub) -> None:
     p = sub.add_parser("plan", help="plan grasps (concurrent planner or Random4SP) -> CSV",
                        description="Plan four-fingertip grasps on an object's surface samples "
                                    "and write them as a grasp CSV (docs/formats.md). "
-                                   "Defaults come from harness.planners.PlanConfig.")
+                                   "Defaults come from harness.planners.PlanConfig, "
+                                   "except the budget: a deterministic one, bounded and "
+                                   "spread over many concurrent points "
+                                   "(harness.planners.config CLI_*).")
     p.add_argument("--object", required=True, metavar="NAME|PATH",
                    help="built-in object name (see `harness objects`) or a mesh file")
     p.add_argument("--scale", type=float, default=1.0,
