@@ -163,6 +163,17 @@ def _listing(out_dir: Path, rels: list[str]) -> str:
     return shown + (f" and {more} more" if more > 0 else "")
 
 
+def check_folder_path(out_dir: Path) -> None:
+    """Refuse an ``--output`` that is a file or lies under one (inspects only)."""
+    if out_dir.exists() and not out_dir.is_dir():
+        raise OutputFolderError(f"--output {out_dir} is a file; give a folder for the results")
+    for anc in out_dir.parents:
+        if anc.exists():
+            if not anc.is_dir():
+                raise OutputFolderError(f"--output {out_dir}: {anc} is a file, not a folder")
+            break
+
+
 def plan_folder(out_dir: str | Path, identity: str, resume: bool = False,
                 overwrite: bool = False) -> FolderPlan:
     """Decide how a sweep of config ``identity`` may use ``out_dir``; raise if it may not.
@@ -173,13 +184,7 @@ def plan_folder(out_dir: str | Path, identity: str, resume: bool = False,
     if resume and overwrite:
         raise OutputFolderError("--resume and --overwrite exclude each other: resume keeps "
                                 "finished tasks, overwrite removes them")
-    if out_dir.exists() and not out_dir.is_dir():
-        raise OutputFolderError(f"--output {out_dir} is a file; give a folder for the results")
-    for anc in out_dir.parents:
-        if anc.exists():
-            if not anc.is_dir():
-                raise OutputFolderError(f"--output {out_dir}: {anc} is a file, not a folder")
-            break
+    check_folder_path(out_dir)
     files = folder_files(out_dir) if out_dir.is_dir() else []
     if not out_dir.exists() or (not files and _created_by_lock(out_dir)):
         if resume:
@@ -346,6 +351,7 @@ def _acquire(out_dir: Path) -> Path:
     path = out_dir / LOCK
     me = {"pid": os.getpid(), "host": socket.gethostname(), "start": _pid_start(os.getpid()),
           "since": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
+    check_folder_path(out_dir)
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
