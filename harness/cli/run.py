@@ -69,6 +69,7 @@ def execute(cfg, args, prog: str = "run", report_stage: str = "") -> int:
     import time
     from pathlib import Path
 
+    from harness.experiment.results import folder_lock
     from harness.experiment.sweep import run_sweep, seal_folder
     command = ["harness", *sys.argv[1:]]
     res = None
@@ -78,28 +79,31 @@ def execute(cfg, args, prog: str = "run", report_stage: str = "") -> int:
         if not args.quiet:
             print(f"harness {prog}: {s}", file=sys.stderr, flush=True)
 
-    if cfg.runs_sweep:
-        res = run_sweep(cfg, out_dir=out_dir, workers=args.workers,
-                        executor=args.executor, scheduler=args.scheduler, resume=args.resume,
-                        overwrite=args.overwrite, yes=args.yes, progress=not args.quiet,
-                        command=command)
-        out_dir = res.out_dir
-    common = None
-    if cfg.common is not None:
-        # [common]: the common-grasp search (seed 001) into <results>/common/, after the
-        # sweep (which already applied the folder rules) or on its own.
-        from harness.experiment.common import run_common_section
-        common = run_common_section(cfg, out_dir, resume=args.resume,
-                                    overwrite=args.overwrite, own_folder=res is None,
-                                    progress=say, command=command)
-    if not args.no_report:
-        from harness.experiment.report import write_report
-        # The report (tables, bootstrap intervals, plots) is a stage of its own: say so.
-        say(f"{report_stage}writing report.md and plots ...")
-        t0 = time.perf_counter()
-        write_report(out_dir)
-        seal_folder(out_dir, cfg.identity())  # the report's files are the sweep's too
-        say(f"{report_stage}report written in {time.perf_counter() - t0:.1f}s")
+    # One sweep per folder, from its first write to the report's last file (run_sweep
+    # takes the same lock again: it is re-entrant within this process).
+    with folder_lock(out_dir):
+        if cfg.runs_sweep:
+            res = run_sweep(cfg, out_dir=out_dir, workers=args.workers,
+                            executor=args.executor, scheduler=args.scheduler, resume=args.resume,
+                            overwrite=args.overwrite, yes=args.yes, progress=not args.quiet,
+                            command=command)
+            out_dir = res.out_dir
+        common = None
+        if cfg.common is not None:
+            # [common]: the common-grasp search (seed 001) into <results>/common/, after the
+            # sweep (which already applied the folder rules) or on its own.
+            from harness.experiment.common import run_common_section
+            common = run_common_section(cfg, out_dir, resume=args.resume,
+                                        overwrite=args.overwrite, own_folder=res is None,
+                                        progress=say, command=command)
+        if not args.no_report:
+            from harness.experiment.report import write_report
+            # The report (tables, bootstrap intervals, plots) is a stage of its own: say so.
+            say(f"{report_stage}writing report.md and plots ...")
+            t0 = time.perf_counter()
+            write_report(out_dir)
+            seal_folder(out_dir, cfg.identity())  # the report's files are the sweep's too
+            say(f"{report_stage}report written in {time.perf_counter() - t0:.1f}s")
     if res is not None and res.failed:
         print(f"harness {prog}: {res.failed} task(s) failed; reasons in "
               f"{res.out_dir / 'task_errors.csv'}", file=sys.stderr)

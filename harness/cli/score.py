@@ -82,14 +82,24 @@ def run(args) -> int:
                                obj.name, args.seed)
         frame = pipeline.grasp_frame(grasps)
     t0 = time.perf_counter()
+    # A terminal gets one line redrawn in place; a log file (stderr not a terminal) gets
+    # whole lines, at most one per 10 s plus the last, instead of one endless \r line.
+    tty = sys.stderr.isatty()
+    last = [0.0]
 
     def progress(done: int, total: int) -> None:
         dt = time.perf_counter() - t0
-        if dt > 2.0:  # quiet for short runs
-            eta = dt / max(done, 1) * (total - done)
-            print(f"\rscoring: {done}/{total} grasps past the screen, {dt:.0f} s, "
-                  f"~{eta:.0f} s left", end="\n" if done == total else "", file=sys.stderr,
-                  flush=True)
+        if dt <= 2.0:  # quiet for short runs
+            return
+        if not tty and done != total and dt - last[0] < 10.0:
+            return
+        last[0] = dt
+        eta = dt / max(done, 1) * (total - done)
+        text = f"scoring: {done}/{total} grasps past the screen, {dt:.0f} s, ~{eta:.0f} s left"
+        if tty:
+            print(f"\r{text}", end="\n" if done == total else "", file=sys.stderr, flush=True)
+        else:
+            print(text, file=sys.stderr, flush=True)
 
     scores = pipeline.score_stage(obj, grasps, cfg, progress=progress)
     dt = time.perf_counter() - t0
