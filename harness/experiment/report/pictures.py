@@ -49,6 +49,13 @@ def visible_contacts(points: np.ndarray, normals: np.ndarray, verts: np.ndarray,
     """(P,) bool: the contact faces the camera (outward normal towards ``eye``) and no
     triangle of the drawn mesh lies between it and the camera (orthographic view along
     ``eye``; Möller–Trumbore ray test, vectorised over contacts x triangles)."""
+    return _visible_from(points, normals, verts, faces, np.asarray(eye, float)[None])[0]
+
+
+def _visible_from(points: np.ndarray, normals: np.ndarray, verts: np.ndarray,
+                  faces: np.ndarray, eyes: np.ndarray) -> np.ndarray:
+    """(E, P) bool: :func:`visible_contacts` from each of ``eyes`` (E, 3) at once (the
+    ray-independent half of Möller–Trumbore is shared by every view)."""
     tri = verts[faces]
     size = float(np.ptp(verts, axis=0).max()) if len(verts) else 1.0
     # The drawn mesh is decimated: it deviates from the planned contacts by up to ~1 % of
@@ -56,33 +63,43 @@ def visible_contacts(points: np.ndarray, normals: np.ndarray, verts: np.ndarray,
     # surface, a decimated bump) are not occluders.
     orig = points + 0.01 * size * normals
     e1, e2 = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
-    h = np.cross(eye, e2)                                   # (F, 3)
-    det = np.einsum("fk,fk->f", e1, h)
-    ok = np.abs(det) > 1e-18
-    inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
     sv = orig[:, None, :] - tri[None, :, 0]                 # (P, F, 3)
-    u = np.einsum("pfk,fk->pf", sv, h) * inv
-    q = np.cross(sv, e1[None])
-    v = np.einsum("k,pfk->pf", eye, q) * inv
-    t = np.einsum("fk,pfk->pf", e2, q) * inv
-    hit = ok & (u >= 0) & (v >= 0) & (u + v <= 1) & (t > 0.02 * size)
-    return (normals @ eye > 0.05) & ~hit.any(axis=1)
+    q = np.cross(sv, e1[None])                              # (P, F, 3)
+    h = np.cross(eyes[:, None, :], e2[None])                # (E, F, 3)
+    det = np.einsum("efk,fk->ef", h, e1)
+    ok = np.abs(det) > 1e-18
+    inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)[:, None, :]   # (E, 1, F)
+    u = np.einsum("pfk,efk->epf", sv, h) * inv
+    v = np.einsum("ek,pfk->epf", eyes, q) * inv
+    t = np.einsum("fk,pfk->pf", e2, q)[None] * inv
+    hit = ok[:, None, :] & (u >= 0) & (v >= 0) & (u + v <= 1) & (t > 0.02 * size)
+    return (eyes @ normals.T > 0.05) & ~hit.any(axis=2)
+
+
+# the candidate views of best_view: (elevation, azimuth) in degrees, from above first
+VIEWS = [(elev, float(azim)) for elev in (25.0, 55.0, -25.0)
+         for azim in np.arange(-180.0, 180.0, 30.0)]
 
 
 def best_view(points: np.ndarray, normals: np.ndarray, verts: np.ndarray,
               faces: np.ndarray) -> tuple[float, float]:
     """(elevation, azimuth) in degrees from which most contacts are visible (then: from
     above, then the most frontal on average)."""
-    best, key = (25.0, -60.0), None
-    for elev in (25.0, 55.0, -25.0):
-        for azim in np.arange(-180.0, 180.0, 30.0):
-            eye = _eye(elev, azim)
-            vis = visible_contacts(points, normals, verts, faces, eye)
-            # from above unless from below shows more contacts: a view people read
-            k = (int(vis.sum()), elev > 0, float((normals @ eye).sum()))
-            if key is None or k > key:
-                best, key = (elev, float(azim)), k
-    return best
+    return _best_view(points, normals, verts, faces)[0]
+
+
+def _best_view(points, normals, verts, faces) -> tuple[tuple[float, float], np.ndarray]:
+    """(best_view, (P,) bool visible from it): every candidate view in one ray test."""
+    eyes = np.stack([_eye(*v) for v in VIEWS])
+    vis = _visible_from(points, normals, verts, faces, eyes)
+    best, key = 0, None
+    for i, (elev, _) in enumerate(VIEWS):
+        # from above unless from below shows more contacts: a view people read (the
+        # frontal sum as normals @ eye: symmetric views tie to the last bit)
+        k = (int(vis[i].sum()), elev > 0, float((normals @ eyes[i]).sum()))
+        if key is None or k > key:
+            best, key = i, k
+    return VIEWS[best], vis[best]
 
 
 def _view_basis(view: tuple[float, float]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -109,64 +126,102 @@ def _scale_text(length_m: float) -> str:
     return f"{length_m * 1000:g} mm"
 
 
-def _draw_grasp(ax, verts, faces, p, n, mu: float, cone_edges_n: int, size: float,
-                view: tuple[float, float], centre: np.ndarray) -> None:
+class _Panel:
+    """One grasp's square in the picture's single axes, whose data units are inches of the
+    figure: local coordinates (metres, centred on the object, ``±half``) map to
+    ``origin + k * local``. One axes per figure instead of one per grasp: an axes costs
+    ~30 ms to build and its title another ~60 ms to place, more than the grasp itself."""
+
+    def __init__(self, ax, x0: float, y0: float, side: float, half: float):
+        from matplotlib.transforms import Bbox, TransformedBbox
+        self.ax, self.side = ax, side
+        self.k = side / (2 * half)
+        self.origin = np.array([x0 + side / 2, y0 + side / 2])
+        self.top = y0 + side
+        # what the axes of a subplot clipped: the drawing, not the labels
+        self.clip = TransformedBbox(Bbox.from_extents(x0, y0, x0 + side, y0 + side),
+                                    ax.transData)
+
+    def at(self, local):
+        return self.origin + self.k * np.asarray(local)
+
+    def add(self, artist):
+        artist.set_clip_box(self.clip)
+        return artist
+
+
+def _draw_grasp(panel: _Panel, tri, shade, p, n, front, mu: float, cone_edges_n: int,
+                size: float, view: tuple[float, float], centre: np.ndarray,
+                fig_width_in: float) -> None:
     """The grasp in an orthographic 2-D projection (painter's algorithm: triangles drawn
     far to near): the shaded surface, the four contacts on it (filled: visible; hollow:
     hidden from this view), outward normals as arrows, the friction cones on the finger
     side, and a scale bar in metres. Drawn in 2-D because mplot3d re-projects and
-    depth-sorts every artist on each draw: 2-D is ~10x faster for the same picture."""
+    depth-sorts every artist on each draw: 2-D is ~10x faster for the same picture.
+    ``tri`` (F, 3, 3) are the drawn triangles and ``shade`` (F,) their headlight shading
+    from this view."""
     from matplotlib.collections import LineCollection, PolyCollection
 
     from harness.analytic.friction import cone_edges
+    ax = panel.ax
     right, up, eye = _view_basis(view)
     basis = np.stack([right, up], axis=1)            # (3, 2): world -> screen
 
     def proj(x):
-        return (np.asarray(x) - centre) @ basis
+        return panel.at((np.asarray(x) - centre) @ basis)
 
-    tri = verts[faces]
-    fn = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    fn /= np.maximum(np.linalg.norm(fn, axis=1, keepdims=True), 1e-30)
-    # a headlight a little above the camera; |n·l| lights faces of either winding
-    light = eye + 0.6 * up
-    light /= np.linalg.norm(light)
-    shade = 0.35 + 0.65 * np.abs(fn @ light)
     depth = tri.mean(axis=1) @ eye                    # larger = nearer the camera
     order = np.argsort(depth)
     base = np.array([0.62, 0.70, 0.80])
-    ax.add_collection(PolyCollection(proj(tri[order]), facecolors=base * shade[order, None],
-                                     edgecolors="none", alpha=0.85))
-    front = visible_contacts(p, n, verts, faces, eye)
+    ax.add_collection(panel.add(PolyCollection(
+        proj(tri[order]), facecolors=base * shade[order, None], edgecolors="none",
+        alpha=0.85)), autolim=False)
     length = 0.22 * size
     edges = cone_edges(n, mu, cone_edges_n)  # (4, m, 3) inward edges, unit normal part
-    segs = []
-    for k in range(4):
-        for e in edges[k]:  # the cone on the finger's side of the surface
-            segs.append([p[k], p[k] - 0.6 * length * e / np.linalg.norm(e)])
-    if segs:
-        ax.add_collection(LineCollection([proj(sg) for sg in np.asarray(segs)],
-                                         colors="tab:orange", linewidths=0.7, alpha=0.8))
+    # the cone on the finger's side of the surface
+    tips = p[:, None, :] - 0.6 * length * edges / np.linalg.norm(edges, axis=2,
+                                                                 keepdims=True)
+    segs = np.stack([np.broadcast_to(p[:, None, :], tips.shape), tips], axis=2)
+    if segs.size:
+        ax.add_collection(panel.add(LineCollection(
+            proj(segs.reshape(-1, 2, 3)), colors="tab:orange", linewidths=0.7,
+            alpha=0.8)), autolim=False)
     p2, tip = proj(p), proj(p + length * n)
     d2 = tip - p2
-    ax.quiver(p2[:, 0], p2[:, 1], d2[:, 0], d2[:, 1], angles="xy", scale_units="xy",
-              scale=1, color="navy", width=0.008)
-    ax.scatter(*p2[front].T, s=55, c="red", edgecolors="k", linewidths=1.0, zorder=3)
-    ax.scatter(*p2[~front].T, s=55, facecolors="none", edgecolors="red", linewidths=1.6,
-               zorder=3)
+    # quiver's width is a fraction of the axes' width: the subplot's was the panel's
+    panel.add(ax.quiver(p2[:, 0], p2[:, 1], d2[:, 0], d2[:, 1], angles="xy",
+                        scale_units="xy", scale=1, color="navy",
+                        width=0.008 * panel.side / fig_width_in))
+    panel.add(ax.scatter(*p2[front].T, s=55, c="red", edgecolors="k", linewidths=1.0,
+                         zorder=3))
+    panel.add(ax.scatter(*p2[~front].T, s=55, facecolors="none", edgecolors="red",
+                         linewidths=1.6, zorder=3))
     lab = proj(p + 1.15 * length * n)
     for k in range(4):
         ax.text(*lab[k], str(k), fontsize=7, color="navy", ha="center", va="center")
     half = 0.5 * size * 1.25
-    ax.set_xlim(-half, half)
-    ax.set_ylim(-half, half)
-    ax.set_aspect("equal")
     bar = _nice_length(size)
     x0, y0 = -half + 0.06 * half, -half + 0.08 * half
-    ax.plot([x0, x0 + bar], [y0, y0], color="k", lw=2.5, solid_capstyle="butt")
-    ax.text(x0 + bar / 2, y0 + 0.04 * half, _scale_text(bar), ha="center", va="bottom",
-            fontsize=7)
-    ax.set_axis_off()
+    (a, b), c = panel.at([[x0, y0], [x0 + bar, y0]]), panel.at([x0 + bar / 2,
+                                                                y0 + 0.04 * half])
+    panel.add(ax.plot([a[0], b[0]], [a[1], b[1]], color="k", lw=2.5,
+                      solid_capstyle="butt")[0])
+    ax.text(*c, _scale_text(bar), ha="center", va="bottom", fontsize=7)
+
+
+def _panel_grid(fig_w: float, fig_h: float, rows: int, cols: int, left=0.01, right=0.99,
+                bottom=0.01, top=0.80, wspace=0.05, hspace=0.35) -> list[list[tuple]]:
+    """[row][col] (x0, y0, side) in inches: the squares that ``subplots_adjust(left, ...)``
+    and equal-aspect axes would give (a GridSpec cell, shrunk to a centred square)."""
+    w = (right - left) * fig_w / (cols + wspace * (cols - 1))
+    h = (top - bottom) * fig_h / (rows + hspace * (rows - 1))
+    side = min(w, h)
+    grid = []
+    for r in range(rows):
+        y_top = top * fig_h - r * h * (1 + hspace)
+        grid.append([(left * fig_w + c * w * (1 + wspace) + (w - side) / 2,
+                      y_top - h + (h - side) / 2, side) for c in range(cols)])
+    return grid
 
 
 def plot_grasp_pictures(g, object_sources: dict[str, str], path_for, scale: float = 1.0,
@@ -179,11 +234,7 @@ def plot_grasp_pictures(g, object_sources: dict[str, str], path_for, scale: floa
     from harness.geometry.objects import load_object
     if not len(g):
         return {}
-    metric = headline_metric(g)
-    label = METRIC_LABEL.get(metric, metric)
-    pcols = [f"p{i}_{a}" for i in range(4) for a in "xyz"]
-    ncols = [f"n{i}_{a}" for i in range(4) for a in "xyz"]
-    out = {}
+    metric, out = headline_metric(g), {}
     for name in dict.fromkeys(g["object"].astype(str)):
         try:
             with warnings.catch_warnings():  # repairs were reported when the sweep ran
@@ -192,43 +243,66 @@ def plot_grasp_pictures(g, object_sources: dict[str, str], path_for, scale: floa
                                   density=density)
         except HarnessError:
             continue  # e.g. a mesh moved since the sweep: the tables still report it
-        verts, faces = picture_mesh(obj)
-        size = float(np.max(obj.extents))
-        centre = obj.bounds.mean(axis=0)
-        d_obj = g[g["object"].astype(str) == name]
-        strategies = list(dict.fromkeys(d_obj["strategy"]))
-        ns = len(strategies)
-        plt, fig = _figure(figsize=(2.3 * ns, 5.6))
-        for c, s in enumerate(strategies):
-            d = d_obj[d_obj["strategy"] == s]
-            v = _as_float(d[metric]).fillna(-np.inf).to_numpy()
-            order = np.lexsort((d["grasp_id"].to_numpy(), -v))
-            picks = [("best", d.iloc[order[0]])]
-            if len(d) > 1:
-                picks.append(("worst", d.iloc[order[-1]]))
-            for r, (which, row) in enumerate(picks):
-                ax = fig.add_subplot(2, ns, r * ns + c + 1)
-                p = row[pcols].to_numpy(float).reshape(4, 3)
-                n = row[ncols].to_numpy(float).reshape(4, 3)
-                view = best_view(p, n, verts, faces)
-                mu = float(row["mu_metric"]) if "mu_metric" in row else float(row["mu"])
-                m = int(row["cone_edges"]) if "cone_edges" in row and \
-                    math.isfinite(float(row["cone_edges"])) else 8
-                _draw_grasp(ax, verts, faces, p, n, mu, m, size, view, centre)
-                ax.set_title(f"{s}: {which} of {len(d)}\n"
-                             f"ε {_f(_num(row[metric]), '.3g')}, FC "
-                             f"{'yes' if bool(row['force_closure']) else 'no'}\n"
-                             f"{_hold_text(row)}", fontsize=7)
-        fig.suptitle(f"{name} ({len(faces)} of {obj.face_count} faces drawn): best and "
-                     f"worst grasp per strategy by {label} ({metric})\nred dots: contacts "
-                     "(hollow: hidden from this view); arrows: outward normals; orange: "
-                     "friction cones; bar: scale", fontsize=8)
-        fig.subplots_adjust(left=0.01, right=0.99, bottom=0.01, top=0.80, wspace=0.05,
-                            hspace=0.35)
         path = Path(path_for(name))
-        _save(plt, fig, path, dpi=90, tight=False)
+        draw_object_picture(g[g["object"].astype(str) == name], name, obj, path, metric)
         out[name] = path.name
     return out
+
+
+def draw_object_picture(d_obj, name: str, obj, path: Path, metric: str) -> None:
+    """One object's picture (see :func:`plot_grasp_pictures`) as PNG at ``path``."""
+    label = METRIC_LABEL.get(metric, metric)
+    pcols = [f"p{i}_{a}" for i in range(4) for a in "xyz"]
+    ncols = [f"n{i}_{a}" for i in range(4) for a in "xyz"]
+    verts, faces = picture_mesh(obj)
+    size = float(np.max(obj.extents))
+    centre = obj.bounds.mean(axis=0)
+    tri = verts[faces]
+    fn = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    fn /= np.maximum(np.linalg.norm(fn, axis=1, keepdims=True), 1e-30)
+    strategies = list(dict.fromkeys(d_obj["strategy"]))
+    ns = len(strategies)
+    fig_w, fig_h = 2.3 * ns, 5.6
+    plt, fig = _figure(figsize=(fig_w, fig_h))
+    ax = fig.add_axes((0, 0, 1, 1))
+    ax.set_axis_off()
+    ax.set_xlim(0, fig_w)
+    ax.set_ylim(0, fig_h)
+    grid = _panel_grid(fig_w, fig_h, 2, ns)
+    half = 0.5 * size * 1.25
+    for c, s in enumerate(strategies):
+        d = d_obj[d_obj["strategy"] == s]
+        v = _as_float(d[metric]).fillna(-np.inf).to_numpy()
+        order = np.lexsort((d["grasp_id"].to_numpy(), -v))
+        picks = [("best", d.iloc[order[0]])]
+        if len(d) > 1:
+            picks.append(("worst", d.iloc[order[-1]]))
+        for r, (which, row) in enumerate(picks):
+            panel = _Panel(ax, *grid[r][c], half)
+            p = row[pcols].to_numpy(float).reshape(4, 3)
+            n = row[ncols].to_numpy(float).reshape(4, 3)
+            view, front = _best_view(p, n, verts, faces)
+            # a headlight a little above the camera; |n·l| lights faces of either winding
+            _, up, eye = _view_basis(view)
+            light = eye + 0.6 * up
+            light /= np.linalg.norm(light)
+            shade = 0.35 + 0.65 * np.abs(fn @ light)
+            mu = float(row["mu_metric"]) if "mu_metric" in row else float(row["mu"])
+            m = int(row["cone_edges"]) if "cone_edges" in row and \
+                math.isfinite(float(row["cone_edges"])) else 8
+            _draw_grasp(panel, tri, shade, p, n, front, mu, m, size, view, centre, fig_w)
+            # where Axes.set_title puts a title: centred, axes.titlepad (6 pt) above
+            ax.annotate(f"{s}: {which} of {len(d)}\n"
+                        f"ε {_f(_num(row[metric]), '.3g')}, FC "
+                        f"{'yes' if bool(row['force_closure']) else 'no'}\n"
+                        f"{_hold_text(row)}", (panel.origin[0], panel.top),
+                        xytext=(0, 6), textcoords="offset points", ha="center",
+                        va="baseline", fontsize=7)
+    fig.suptitle(f"{name} ({len(faces)} of {obj.face_count} faces drawn): best and "
+                 f"worst grasp per strategy by {label} ({metric})\nred dots: contacts "
+                 "(hollow: hidden from this view); arrows: outward normals; orange: "
+                 "friction cones; bar: scale", fontsize=8)
+    _save(plt, fig, path, dpi=90, tight=False)
 
 
 def _hold_text(row) -> str:

@@ -23,10 +23,13 @@ POPULATION_TITLE = {"end_to_end": "end to end\n(never-settled grasps count as no
 
 
 def _figure(**kw):
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    return plt, plt.figure(**kw)
+    """(None, a Figure on an Agg canvas): no pyplot (its import and figure manager cost
+    ~0.3 s and nothing here is shown); the None stands where callers pass ``plt``."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    fig = Figure(**kw)
+    FigureCanvasAgg(fig)
+    return None, fig
 
 
 def _save(plt, fig, path: Path, dpi: int = 100, tight: bool = True) -> None:
@@ -35,7 +38,8 @@ def _save(plt, fig, path: Path, dpi: int = 100, tight: bool = True) -> None:
     from harness.core.io import write_with
     write_with(path, lambda p: fig.savefig(p, dpi=dpi, bbox_inches="tight" if tight else None,
                                            format="png"), suffix=".tmp.png")
-    plt.close(fig)
+    if plt is not None:
+        plt.close(fig)
 
 
 LINESTYLES = ("-", "--", "-.", ":", (0, (5, 1)), (0, (3, 1, 1, 1, 1, 1)))
