@@ -33,13 +33,55 @@ def _figure(**kw):
 
 
 def _save(plt, fig, path: Path, dpi: int = 100, tight: bool = True) -> None:
-    """Write the figure as PNG (atomically); ``tight=False`` for a figure laid out by hand
-    (a tight bounding box draws the figure twice: half the time of a grasp picture)."""
-    from harness.core.io import write_with
-    write_with(path, lambda p: fig.savefig(p, dpi=dpi, bbox_inches="tight" if tight else None,
-                                           format="png"), suffix=".tmp.png")
+    """Write the figure as PNG (atomically); ``tight`` crops it to what is drawn plus
+    savefig's 0.1 in pad, as ``bbox_inches="tight"`` does, with one draw instead of two
+    (:func:`_tight_png`); ``tight=False`` for a figure laid out by hand."""
+    from harness.core.io import write_atomic, write_with
+    if tight:
+        write_atomic(path, _tight_png(fig, dpi))
+    else:
+        write_with(path, lambda p: fig.savefig(p, dpi=dpi, format="png"), suffix=".tmp.png")
     if plt is not None:
         plt.close(fig)
+
+
+TIGHT_MARGIN_IN = 3.0  # room drawn around the figure for what sticks out (legends, titles)
+
+
+def _tight_png(fig, dpi: int) -> bytes:
+    """PNG bytes of ``fig`` cropped to its ink plus savefig.pad_inches.
+
+    ``bbox_inches="tight"`` draws the figure once without rendering to measure every
+    artist, then again: a third of a plot's time. Here the figure is drawn once on a
+    canvas :data:`TIGHT_MARGIN_IN` larger on every side (an explicit bbox: no measuring
+    draw) and cropped to the non-white pixels; the same picture, its edges within a pixel
+    or two of matplotlib's text boxes. Ink reaching the canvas edge falls back to
+    matplotlib's tight bbox."""
+    import io
+
+    import matplotlib as mpl
+    from matplotlib.transforms import Bbox
+    w_in, h_in = fig.get_size_inches()
+    m = TIGHT_MARGIN_IN
+    box = Bbox.from_extents(-m, -m, w_in + m, h_in + m)
+    raw = io.BytesIO()
+    fig.savefig(raw, format="rgba", dpi=dpi, bbox_inches=box)
+    w_px = int(box.width * dpi)
+    a = np.frombuffer(raw.getbuffer(), np.uint8)
+    out = io.BytesIO()
+    if a.size % (4 * w_px) == 0:
+        a = a.reshape(-1, w_px, 4)
+        ink = (a != 255).any(axis=2)
+        rows, cols = np.flatnonzero(ink.any(axis=1)), np.flatnonzero(ink.any(axis=0))
+        if len(rows) and rows[0] > 0 and cols[0] > 0 and rows[-1] < a.shape[0] - 1 \
+                and cols[-1] < a.shape[1] - 1:
+            pad = round(mpl.rcParams["savefig.pad_inches"] * dpi)
+            r0, r1 = max(rows[0] - pad, 0), min(rows[-1] + 1 + pad, a.shape[0])
+            c0, c1 = max(cols[0] - pad, 0), min(cols[-1] + 1 + pad, a.shape[1])
+            mpl.image.imsave(out, a[r0:r1, c0:c1], format="png", dpi=dpi)
+            return out.getvalue()
+    fig.savefig(out, format="png", dpi=dpi, bbox_inches="tight")
+    return out.getvalue()
 
 
 LINESTYLES = ("-", "--", "-.", ":", (0, (5, 1)), (0, (3, 1, 1, 1, 1, 1)))
