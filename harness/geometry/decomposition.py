@@ -359,7 +359,7 @@ def _compute(obj, params: CoacdParams, key: str,
     # anyway whenever its sampled estimate lands above (a 235-face carton: 15 parts).
     # Not trimesh's is_convex: it checks adjacent faces only, so two convex bodies in one
     # mesh (sharing a vertex, or apart) pass it; the volume term does not.
-    if concavity(obj, hull) < params.threshold:
+    if concavity(obj, hull, at_least=params.threshold) < params.threshold:
         return _finish([hull], "convex", params, mesh_volume, warnings, key, t0)
     if not mesh.is_watertight:
         warnings.append(f"mesh {obj.name!r} is not watertight: its mass (and the volume "
@@ -393,7 +393,7 @@ def _compute(obj, params: CoacdParams, key: str,
 
 
 def concavity(obj, hull: tuple[np.ndarray, np.ndarray] | None = None,
-              samples: int = CONCAVITY_SAMPLES) -> float:
+              samples: int = CONCAVITY_SAMPLES, at_least: float | None = None) -> float:
     """CoACD's concavity of the whole mesh against its convex hull (CoACD's units).
 
     Wei et al. 2022, Eq. 4 as CoACD computes it: ``max(h_b, r_v)`` in CoACD's normalised
@@ -407,7 +407,9 @@ def concavity(obj, hull: tuple[np.ndarray, np.ndarray] | None = None,
       a ball of the volume the hull adds. Only for watertight meshes (an open mesh has no
       volume of its own; its mass already comes from the hull).
 
-    ``hull``: the mesh's hull as (vertices, faces) when already computed.
+    ``hull``: the mesh's hull as (vertices, faces) when already computed. ``at_least``:
+    return ``r_v`` alone when it is already >= this (the answer to "below the threshold?"
+    is then no; the surface terms cost ~1 s on a 16k-face scan).
     """
     import trimesh
     mesh = obj.mesh
@@ -418,6 +420,11 @@ def concavity(obj, hull: tuple[np.ndarray, np.ndarray] | None = None,
     added = abs(_closed_volume(hv, hf) - float(obj.volume))
     if mesh.is_watertight and added <= 1e-9 * float(obj.volume):
         return 0.0  # the mesh is its hull
+    r_v = 0.0
+    if mesh.is_watertight:
+        r_v = COACD_RV_K * float(np.cbrt(3.0 * added / (4.0 * np.pi))) * scale
+        if at_least is not None and r_v >= at_least:
+            return r_v
     # mesh -> hull: every mesh point is inside the hull, so its distance to the hull's
     # surface is its smallest facet-plane distance (blocks of points: bounded memory;
     # a hull vertex of the mesh is 0 deep and skipped)
@@ -435,11 +442,7 @@ def concavity(obj, hull: tuple[np.ndarray, np.ndarray] | None = None,
         depth = max(depth, float(block.min(axis=1).max()))
     on_hull, _ = trimesh.sample.sample_surface_even(hull_mesh, samples, seed=0)
     _, gap, _ = obj.surface_index.closest(np.vstack([hv, on_hull]))
-    h_b = max(depth, float(gap.max()))
-    r_v = 0.0
-    if mesh.is_watertight:
-        r_v = COACD_RV_K * float(np.cbrt(3.0 * added / (4.0 * np.pi)))
-    return max(h_b, r_v) * scale
+    return max(max(depth, float(gap.max())) * scale, r_v)
 
 
 def _hull_vertex_ids(points: np.ndarray, hull_vertices: np.ndarray) -> np.ndarray:
