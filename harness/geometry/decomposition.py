@@ -359,11 +359,11 @@ def _compute(obj, params: CoacdParams, key: str,
     # anyway whenever its sampled estimate lands above (a 235-face carton: 15 parts).
     # Not trimesh's is_convex: it checks adjacent faces only, so two convex bodies in one
     # mesh (sharing a vertex, or apart) pass it; the volume term does not.
-    if concavity(obj, hull, at_least=params.threshold) < params.threshold:
-        return _finish([hull], "convex", params, mesh_volume, warnings, key, t0)
     if not mesh.is_watertight:
         warnings.append(f"mesh {obj.name!r} is not watertight: its mass (and the volume "
                         "the parts are compared with) comes from its convex hull")
+    if concavity(obj, hull, at_least=params.threshold) < params.threshold:
+        return _finish([hull], "convex", params, mesh_volume, warnings, key, t0)
     vertices, faces = _coacd_input(mesh, params)
     shrunk = f", decimated to {len(faces)}" if len(faces) < len(mesh.faces) else ""
     progress(f"CoACD: decomposing {obj.name!r} ({len(mesh.faces)} faces{shrunk}, "
