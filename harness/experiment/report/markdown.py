@@ -17,7 +17,11 @@ from harness.experiment.report.numbers import (
     load_tables,
     prepare_grasps,
 )
-from harness.experiment.report.pictures import headline_metric, plot_grasp_pictures
+from harness.experiment.report.pictures import (
+    PicturesInBackground,
+    headline_metric,
+    picture_file_name,
+)
 from harness.experiment.report.plots import (
     plot_breaking,
     plot_calibration_deciles,
@@ -76,9 +80,7 @@ def report_config(out_dir: Path) -> dict:
             "grip_force_n": cfg.shake.grip_force_n, "note": ""}
 
 
-def _object_file_name(name: str) -> str:
-    safe = "".join(ch if ch.isalnum() or ch in "-_" else "_" for ch in name)
-    return f"grasps_{safe}.png"
+_object_file_name = picture_file_name  # its name before it moved to pictures.py
 
 
 def write_report(out_dir: str | Path, progress=None) -> dict:
@@ -99,12 +101,22 @@ def write_report(out_dir: str | Path, progress=None) -> dict:
     digests = table_digests(out_dir)
     tables = load_tables(out_dir)
     cfg = report_config(out_dir)
+    g = prepare_grasps(tables["grasps"])
+    # the pictures need only the grasps and the meshes: drawn while the numbers are worked out
+    pictures_job = PicturesInBackground(out_dir, g, cfg["sources"], cfg["scale"],
+                                        cfg["density"])
+    try:
+        return _write_report(out_dir, say, digests, tables, cfg, g, pictures_job)
+    finally:
+        pictures_job.close()
+
+
+def _write_report(out_dir: Path, say, digests, tables, cfg, g, pictures_job) -> dict:
     say("numbers (bootstrap CIs) ...")
     nums = compute_numbers(tables)
     nums["tables"] = digests
     nums["config_note"] = cfg["note"]
-    sources, grip = cfg["sources"], cfg["grip_force_n"]
-    g = prepare_grasps(tables["grasps"])
+    grip = cfg["grip_force_n"]
     trials = tables["trials"]
     plots: dict[str, str] = {}
     drawers = [("hold_vs_eps.png", lambda p: len(g) and plot_hold_vs_eps(g, p)),
@@ -120,8 +132,7 @@ def write_report(out_dir: str | Path, progress=None) -> dict:
         if fn(out_dir / name):
             plots[name] = name
     say("grasp pictures ...")
-    pictures = plot_grasp_pictures(g, sources, lambda n: out_dir / _object_file_name(n),
-                                   scale=cfg["scale"], density=cfg["density"])
+    pictures = pictures_job.result()
     nums["pictures"] = pictures
     nums["picture_rank_metric"] = headline_metric(g) if len(g) else None
     nums["plots"] = sorted(plots) + sorted(pictures.values())

@@ -249,6 +249,67 @@ def plot_grasp_pictures(g, object_sources: dict[str, str], path_for, scale: floa
     return out
 
 
+def picture_file_name(name: str) -> str:
+    """The PNG file name of object ``name``'s picture in the results folder."""
+    safe = "".join(ch if ch.isalnum() or ch in "-_" else "_" for ch in name)
+    return f"grasps_{safe}.png"
+
+
+def _pictures_into(out_dir: str, g, object_sources: dict[str, str], scale: float,
+                   density: float) -> dict[str, str]:
+    """plot_grasp_pictures into ``out_dir`` (a top-level function: it runs in a worker)."""
+    return plot_grasp_pictures(g, object_sources, lambda n: Path(out_dir) / picture_file_name(n),
+                               scale=scale, density=density)
+
+
+class PicturesInBackground:
+    """The grasp pictures drawn in a forked worker process while this one computes the
+    numbers and plots: they need trimesh (~1 s to import) and the objects' meshes, none of
+    which the rest of the report does, so on two cores they cost no wall time.
+    ``result()`` is :func:`plot_grasp_pictures`' answer; an exception in the worker is
+    raised here; where there is one core, no fork (macOS, Windows), or the worker died,
+    the pictures are drawn here instead, so the report is always complete."""
+
+    def __init__(self, out_dir: Path, g, object_sources: dict[str, str], scale: float,
+                 density: float):
+        self._args = (str(out_dir), g, object_sources, scale, density)
+        self._pool = self._future = None
+        if len(g) and _usable_cores() >= 2:
+            import multiprocessing as mp
+            from concurrent.futures import ProcessPoolExecutor
+            if "fork" in mp.get_all_start_methods():
+                try:
+                    # fork: the worker starts with this process's numpy and pandas loaded
+                    self._pool = ProcessPoolExecutor(1, mp_context=mp.get_context("fork"))
+                    self._future = self._pool.submit(_pictures_into, *self._args)
+                except OSError:  # no process to be had: draw them here
+                    self.close()
+
+    def result(self) -> dict[str, str]:
+        from concurrent.futures.process import BrokenProcessPool
+        try:
+            if self._future is not None:
+                return self._future.result()
+        except BrokenProcessPool:  # the worker was killed (memory?): draw them here
+            pass
+        finally:
+            self.close()
+        return _pictures_into(*self._args)
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+        self._pool = self._future = None
+
+
+def _usable_cores() -> int:
+    import os
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
 def draw_object_picture(d_obj, name: str, obj, path: Path, metric: str) -> None:
     """One object's picture (see :func:`plot_grasp_pictures`) as PNG at ``path``."""
     label = METRIC_LABEL.get(metric, metric)
