@@ -692,3 +692,9 @@ def test_cli_plan_with_no_grasps_exits_0_and_says_why(tmp_path, capsys):
     cap = capsys.readouterr()
     assert re.search(r"random 4-contact candidates\s+4\s+\(candidates\)", cap.out)
     assert re.search(r"passed Borst's pre-filter\s+\d+\s+\(prefilter_passed\)", cap.out)
+
+
+def test_strategy_typo_in_another_case_suggests_the_strategy():
+    # difflib alone offered 'random' for 'random4SP' (it compares case-sensitively)
+    with pytest.raises(Exception, match="did you mean 'random4sp'"):
+        PlanConfig(strategy="random4SP")

@@ -350,6 +350,9 @@ def run_task(cfg, spec: TaskSpec, *, decomposition=None, lock_dir: str | Path | 
     info = {"grasps": len(gs), "trials": len(trials), "plan_s": plan_s, "score_s": score_s,
             "shake_s": shake_s, "candidates": st.get("candidates"),
             "prefilter_passed": st.get("prefilter_passed"), "found": found,
+            # distinct grasps the budget found before max_grasps kept a subset: the
+            # uncapped count a planning rate needs (found stops at the cap)
+            "found_total": st.get("found_total", found),
             "stopped_by": st.get("stopped_by"), "planner_time_s": st.get("time_s"),
             "decomposition_warnings": list(decomp_warnings)}
     return TaskResult(grasps, trials, info)

@@ -771,10 +771,19 @@ def check_output_location(out_dir: str | Path) -> None:
                 "go elsewhere (e.g. results/<name> or a folder outside the repository)")
 
 
+# The merged tables whose digests sweep.json records, so `harness report` can tell an
+# edited or truncated table from the one the merge wrote.
+SEALED_TABLES = ("grasps.csv", "trials.csv", "summary.csv", "timings.csv", "task_errors.csv")
+
+
 def seal_folder(out_dir: Path, identity: str) -> None:
-    """Record every file now in ``out_dir`` as this sweep's (call again after the report)."""
+    """Record every file now in ``out_dir`` as this sweep's, and the digests of its merged
+    tables (call again after the report)."""
+    out_dir = Path(out_dir)
+    tables = {t: file_digest(out_dir / t) for t in SEALED_TABLES if (out_dir / t).is_file()}
     write_record(out_dir, identity, "done",
-                 [f for f in folder_files(out_dir) if not f.startswith(TASKS_DIR + "/")])
+                 [f for f in folder_files(out_dir) if not f.startswith(TASKS_DIR + "/")],
+                 extra={"tables": tables})
 
 
 def tasks_by_id(tasks: list[Task]) -> dict[str, Task]:
@@ -846,7 +855,8 @@ def merge_results(cfg: ExperimentConfig, out_dir: Path, tasks: list[Task],
             error_rows.append(base | {"error": m.get("error", "missing task files"),
                                       "traceback": m.get("traceback", "")})
         row = base | {k: m.get(k) for k in (
-            "status", "grasps", "candidates", "prefilter_passed", "found", "stopped_by",
+            "status", "grasps", "candidates", "prefilter_passed", "found", "found_total",
+            "stopped_by",
             "plan_s", "score_s", "shake_s", "total_s", "pid")}
         row["decomposition_warnings"] = "; ".join(m.get("decomposition_warnings") or ())
         timing_rows.append(row)

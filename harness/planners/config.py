@@ -10,7 +10,6 @@ default here is Borst's ``mu = 0.5``, the harness-wide default (``harness plan
 """
 
 import dataclasses
-import difflib
 import math
 from dataclasses import dataclass
 
@@ -57,8 +56,9 @@ class PlanConfigError(ConfigError, PlannerError):
 
 
 def _suggest(value: str, valid: tuple[str, ...]) -> str:
-    close = difflib.get_close_matches(value, list(valid), n=1)
-    return f"did you mean {close[0]!r}? " if close else ""
+    # case-insensitive (random4SP -> random4sp): the one helper every config uses
+    from harness.core.validate import suggest
+    return suggest(value, valid)
 
 
 @dataclass(frozen=True)
