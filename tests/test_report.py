@@ -675,3 +675,49 @@ def test_metric_set_without_linf_exact_robust_gives_a_complete_report(tmp_path, 
     assert "**Not computed**" in md and "robust ε_L1 (`eps_robust`)" in md
     assert "| ε_Linf |" not in md and "| GWS volume |" in md
     _strict_json(tmp_path / "report.json")
+
+
+def test_a_rerun_keeps_the_pngs_whose_inputs_did_not_change(tmp_path, rng):
+    """report.json ``drawn``: a second report draws nothing; a PNG edited since, or
+    tables that changed, are drawn again; the report lists the same plots each time."""
+    df, _ = _synthetic(tmp_path, rng, n=30)
+    first = write_report(tmp_path)
+    pngs = first["plots"]
+    assert set(first["drawn"]) == set(pngs) and "grasps_box.png" in pngs
+    stamp = {p: (tmp_path / p).stat().st_mtime_ns for p in pngs}
+    stages = []
+    again = write_report(tmp_path, progress=stages.append)
+    assert again["plots"] == pngs and again["drawn"] == first["drawn"]
+    assert {p: (tmp_path / p).stat().st_mtime_ns for p in pngs} == stamp
+    assert any("plots" in s and "kept" in s for s in stages)
+    # an edited PNG is drawn again, the others stay
+    (tmp_path / "roc.png").write_bytes(b"not the plot")
+    third = write_report(tmp_path)
+    assert (tmp_path / "roc.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert third["drawn"]["roc.png"] == first["drawn"]["roc.png"]  # same inputs, pixels
+    assert (tmp_path / "hold_vs_eps.png").stat().st_mtime_ns == stamp["hold_vs_eps.png"]
+    # other tables: everything is drawn again
+    df.loc[0, "eps_l1"] *= 2
+    df.to_csv(tmp_path / "grasps.csv", index=False)
+    fourth = write_report(tmp_path)
+    assert fourth["plots"] == pngs
+    assert all(fourth["drawn"][p]["key"] != first["drawn"][p]["key"] for p in pngs)
+    assert all((tmp_path / p).stat().st_mtime_ns != stamp[p] for p in pngs)
+
+
+def test_pictures_in_a_worker_equal_pictures_drawn_here(tmp_path, rng, monkeypatch):
+    """The forked picture worker and the in-process fallback write the same PNG."""
+    from harness.experiment.report import pictures
+    df, _ = _synthetic(tmp_path, rng, n=12)
+    g = prepare_grasps(df)
+    (tmp_path / "a").mkdir()
+    (tmp_path / "b").mkdir()
+    job = pictures.PicturesInBackground(tmp_path / "a", g, {}, 1.0, 500.0)
+    assert job.result() == {"box": "grasps_box.png"}
+    monkeypatch.setattr(pictures, "_usable_cores", lambda: 1)
+    here = pictures.PicturesInBackground(tmp_path / "b", g, {}, 1.0, 500.0)
+    assert here._future is None and here.result() == {"box": "grasps_box.png"}
+    assert (tmp_path / "a" / "grasps_box.png").read_bytes() == \
+        (tmp_path / "b" / "grasps_box.png").read_bytes()
+    assert pictures.PicturesInBackground(tmp_path / "b", g, {}, 1.0, 500.0,
+                                         only=[]).result() == {}

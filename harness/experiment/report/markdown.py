@@ -7,6 +7,7 @@ from pathlib import Path
 
 from harness.core.errors import HarnessError
 from harness.core.io import write_atomic, write_json_atomic
+from harness.experiment.report.drawn import Drawn, mesh_stat
 from harness.experiment.report.numbers import (
     METRIC_LABEL,
     POPULATIONS,
@@ -102,16 +103,31 @@ def write_report(out_dir: str | Path, progress=None) -> dict:
     tables = load_tables(out_dir)
     cfg = report_config(out_dir)
     g = prepare_grasps(tables["grasps"])
+    drawn = Drawn(out_dir)
+    # what every plot is drawn from besides its code (a PNG drawn from the same is kept)
+    data = [digests.get(t, {}).get("sha256") for t in ("grasps.csv", "trials.csv")]
+    metric = headline_metric(g) if len(g) else None
+    kept_pictures, todo = {}, []
+    for obj in dict.fromkeys(g["object"].astype(str)) if len(g) else []:
+        src = cfg["sources"].get(obj, obj)
+        key = drawn.key("picture", obj, data, metric, src, mesh_stat(src), cfg["scale"],
+                        cfg["density"])
+        if drawn.kept(picture_file_name(obj), key):
+            kept_pictures[obj] = picture_file_name(obj)
+        else:
+            todo.append((obj, key))
     # the pictures need only the grasps and the meshes: drawn while the numbers are worked out
     pictures_job = PicturesInBackground(out_dir, g, cfg["sources"], cfg["scale"],
-                                        cfg["density"])
+                                        cfg["density"], only=[o for o, _ in todo])
     try:
-        return _write_report(out_dir, say, digests, tables, cfg, g, pictures_job)
+        return _write_report(out_dir, say, digests, tables, cfg, g, pictures_job, drawn,
+                             data, kept_pictures, dict(todo))
     finally:
         pictures_job.close()
 
 
-def _write_report(out_dir: Path, say, digests, tables, cfg, g, pictures_job) -> dict:
+def _write_report(out_dir: Path, say, digests, tables, cfg, g, pictures_job, drawn, data,
+                  kept_pictures: dict, picture_keys: dict) -> dict:
     say("numbers (bootstrap CIs) ...")
     nums = compute_numbers(tables)
     nums["tables"] = digests
@@ -127,16 +143,28 @@ def _write_report(out_dir: Path, say, digests, tables, cfg, g, pictures_job) -> 
     if nums["fidelity"]:
         from harness.experiment.fidelity import plot_break_vs_capacity
         drawers.append(("fidelity.png", lambda p: plot_break_vs_capacity(trials, p)))
-    say("plots ...")
+    keys = {name: drawn.key("plot", name, data, grip) for name, _ in drawers}
+    kept = [name for name, _ in drawers if drawn.kept(name, keys[name])]
+    say("plots ..." + (f" ({len(kept)} unchanged since the last report: kept)" if kept
+                       else ""))
     for name, fn in drawers:
-        if fn(out_dir / name):
+        if name in kept:
             plots[name] = name
-    say("grasp pictures ...")
-    pictures = pictures_job.result()
+        elif fn(out_dir / name):
+            plots[name] = name
+            drawn.add(name, keys[name])
+    say("grasp pictures ..." + (f" ({len(kept_pictures)} unchanged since the last report: "
+                                "kept)" if kept_pictures else ""))
+    new = pictures_job.result()
+    for obj, file in new.items():
+        drawn.add(file, picture_keys[obj])
+    pictures = {o: kept_pictures.get(o) or new[o] for o in dict.fromkeys(
+        g["object"].astype(str)) if o in kept_pictures or o in new} if len(g) else {}
     nums["pictures"] = pictures
     nums["picture_rank_metric"] = headline_metric(g) if len(g) else None
     nums["plots"] = sorted(plots) + sorted(pictures.values())
     nums["common"] = COMMON_MD.as_posix() if (out_dir / COMMON_MD).is_file() else None
+    nums["drawn"] = drawn.record
     nums = _clean(nums)
     say("report.md, report.json ...")
     write_json_atomic(nums, out_dir / "report.json")

@@ -225,17 +225,20 @@ def _panel_grid(fig_w: float, fig_h: float, rows: int, cols: int, left=0.01, rig
 
 
 def plot_grasp_pictures(g, object_sources: dict[str, str], path_for, scale: float = 1.0,
-                        density: float = 500.0) -> dict[str, str]:
-    """Per object: the best and the worst grasp of each strategy by
-    :func:`headline_metric`, drawn on a simplified, shaded surface in an orthographic
-    projection with a scale bar (strategies as columns, best / worst as the two rows, so
-    the picture stays about 1,000 x 500 px). ``path_for(name)`` gives the PNG path of
-    object ``name``; returns {object: file name} of those drawn."""
+                        density: float = 500.0, only=None) -> dict[str, str]:
+    """Per object (those in ``only`` where given; ranked by :func:`headline_metric` of all
+    of ``g``): the best and the worst grasp of each strategy by that metric, drawn on a
+    simplified, shaded surface in an orthographic projection with a scale bar (strategies
+    as columns, best / worst as the two rows, so the picture stays about 1,000 x 500 px).
+    ``path_for(name)`` gives the PNG path of object ``name``; returns {object: file name}
+    of those drawn."""
     from harness.geometry.objects import load_object
     if not len(g):
         return {}
     metric, out = headline_metric(g), {}
     for name in dict.fromkeys(g["object"].astype(str)):
+        if only is not None and name not in only:
+            continue
         try:
             with warnings.catch_warnings():  # repairs were reported when the sweep ran
                 warnings.simplefilter("ignore")
@@ -256,10 +259,10 @@ def picture_file_name(name: str) -> str:
 
 
 def _pictures_into(out_dir: str, g, object_sources: dict[str, str], scale: float,
-                   density: float) -> dict[str, str]:
+                   density: float, only) -> dict[str, str]:
     """plot_grasp_pictures into ``out_dir`` (a top-level function: it runs in a worker)."""
     return plot_grasp_pictures(g, object_sources, lambda n: Path(out_dir) / picture_file_name(n),
-                               scale=scale, density=density)
+                               scale=scale, density=density, only=only)
 
 
 class PicturesInBackground:
@@ -271,10 +274,10 @@ class PicturesInBackground:
     the pictures are drawn here instead, so the report is always complete."""
 
     def __init__(self, out_dir: Path, g, object_sources: dict[str, str], scale: float,
-                 density: float):
-        self._args = (str(out_dir), g, object_sources, scale, density)
+                 density: float, only=None):
+        self._args = (str(out_dir), g, object_sources, scale, density, only)
         self._pool = self._future = None
-        if len(g) and _usable_cores() >= 2:
+        if len(g) and (only is None or len(only)) and _usable_cores() >= 2:
             import multiprocessing as mp
             from concurrent.futures import ProcessPoolExecutor
             if "fork" in mp.get_all_start_methods():
@@ -294,6 +297,8 @@ class PicturesInBackground:
             pass
         finally:
             self.close()
+        if self._args[-1] is not None and not len(self._args[-1]):
+            return {}  # every picture kept from the last report
         return _pictures_into(*self._args)
 
     def close(self) -> None:
