@@ -281,6 +281,9 @@ class PicturesInBackground:
             import multiprocessing as mp
             from concurrent.futures import ProcessPoolExecutor
             if "fork" in mp.get_all_start_methods():
+                # imported once, here, for both: the plots draw with it too (~0.4 s)
+                import matplotlib.backends.backend_agg  # noqa: F401
+                import matplotlib.figure  # noqa: F401
                 try:
                     # fork: the worker starts with this process's numpy and pandas loaded
                     self._pool = ProcessPoolExecutor(1, mp_context=mp.get_context("fork"))
