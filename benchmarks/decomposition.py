@@ -18,12 +18,21 @@ diagonal.
 
     nice python benchmarks/decomposition.py [--objects duck,carton,cup,mug]
         [--runs 3] [--only new|old] [--models]
+    nice python benchmarks/decomposition.py --sweep [experiments/models.toml]
 
 Objects: built-ins, shipped models (``--models`` adds all twelve), and two meshes built
 here: ``duck`` (a 4,212-face blob with a head, a neck, a tail and dented sides, 12.5 cm)
 and ``carton`` (a 7 x 7 x 19 cm box, each face dented 0.25 % inward, ~235 faces: nearly
-convex). Not measured here: settle / hold rates of a sweep with old vs new parts (see
-the report of the issue).
+convex).
+
+``--sweep [TOML]`` (default experiments/models.toml) instead runs that sweep twice
+through ``harness run`` (2 workers, a fresh HARNESS_CACHE_DIR): once at the old
+parameters (``[decomposition]`` max_input_faces = 0, mcts_iterations = 60: CoACD runs
+cold there, minutes on the scans) and once at the new defaults (the shipped parts), the
+same seeds otherwise. Per object it prints the settle rate (grasps disturbed / shaken),
+the hold rate among the settled grasps' trials and end to end, each with a 95 %
+bootstrap CI over grasps (harness.experiment.stats.cluster_bootstrap_ci), and whether
+the new figure lies inside the old one's CI.
 """
 
 from __future__ import annotations
@@ -148,6 +157,83 @@ def measure(obj, fn, runs: int) -> dict:
             "dmax_rel": dmax / float(np.linalg.norm(np.ptp(obj.bounds, axis=0)))}
 
 
+# ---- fidelity: the same sweep with the old and the new parts --------------------------
+OLD_DECOMPOSITION = "max_input_faces = 0\nmcts_iterations = 60\n"
+
+
+def _run_sweep(config: Path, out: Path, extra: str, cache: Path) -> Path:
+    import os
+    import subprocess
+    text = config.read_text()
+    if extra:
+        import re
+        if not re.search(r"^\[decomposition\]", text, flags=re.M):
+            text += "\n[decomposition]\n"
+        text = re.sub(r"^\[decomposition\][^\n]*\n", lambda m: m.group(0) + extra, text,
+                      count=1, flags=re.M)
+    cfg = out.with_suffix(".toml")
+    cfg.write_text(text)
+    env = dict(os.environ, HARNESS_CACHE_DIR=str(cache))
+    t0 = time.perf_counter()
+    proc = subprocess.run([sys.executable, "-m", "harness.cli", "run", str(cfg), "--output",
+                           str(out), "--workers", "2", "--no-report", "--quiet", "--yes"],
+                          cwd=REPO, env=env, capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise SystemExit(f"harness run {cfg} failed:\n{proc.stderr[-3000:]}")
+    print(f"  {out.name}: {time.perf_counter() - t0:.0f} s wall", flush=True)
+    return out
+
+
+def _rates(folder: Path, rng) -> dict[str, dict[str, tuple[float, float, float]]]:
+    """Per object: settle rate, hold | settled, hold end to end, each (value, lo, hi)."""
+    import pandas as pd
+
+    from harness.experiment.fidelity import grasp_outcomes
+    from harness.experiment.stats import cluster_bootstrap_ci
+    trials = pd.read_csv(folder / "trials.csv")
+    grasps = pd.read_csv(folder / "grasps.csv") if (folder / "grasps.csv").is_file() else None
+    units = grasp_outcomes(trials, grasps)
+    out = {}
+    for name, u in units.groupby("object", sort=False):
+        settled = u["settled"].to_numpy(bool)
+        n_tr, n_held = u["trials"].to_numpy(float), u["trials_held"].to_numpy(float)
+        # a grasp that never settled counts as that many trials, none held
+        per = float(np.median(n_tr[settled])) if settled.any() else 12.0
+
+        def est(k, n):
+            return (float(k.sum() / n.sum()) if n.sum() else float("nan"),
+                    *cluster_bootstrap_ci(k, n, rng))
+
+        out[str(name)] = {
+            "settle": est(settled.astype(float), np.ones(len(u))),
+            "hold|settled": est(n_held[settled], n_tr[settled]),
+            "hold": est(np.where(settled, n_held, 0.0), np.where(settled, n_tr, per)),
+        }
+    return out
+
+
+def fidelity(config: Path) -> int:
+    import tempfile
+
+    from harness.experiment.stats import seeded_rng
+    with tempfile.TemporaryDirectory(prefix="decomp-sweep-") as tmp:
+        tmp = Path(tmp)
+        print(f"sweep {config} at the old and the new CoACD parameters (2 workers)", flush=True)
+        old = _run_sweep(config, tmp / "old", OLD_DECOMPOSITION, tmp / "cache")
+        new = _run_sweep(config, tmp / "new", "", tmp / "cache")
+        ro, rn = _rates(old, seeded_rng("decomp-old")), _rates(new, seeded_rng("decomp-new"))
+    print(f"{'object':16s} {'figure':13s} {'old [95% CI]':>22s} {'new [95% CI]':>22s}  "
+          "new in old CI")
+    for name in ro:
+        for fig in ("settle", "hold|settled", "hold"):
+            o, n = ro[name][fig], rn.get(name, {}).get(fig, (float("nan"),) * 3)
+            inside = o[1] <= n[0] <= o[2]
+            print(f"{name:16s} {fig:13s} {o[0]:6.3f} [{o[1]:.3f}, {o[2]:.3f}]   "
+                  f"{n[0]:6.3f} [{n[1]:.3f}, {n[2]:.3f}]  {'yes' if inside else 'NO'}",
+                  flush=True)
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--objects", default=",".join(DEFAULT_OBJECTS),
@@ -156,7 +242,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--runs", type=int, default=3, help="cold runs per variant (median)")
     ap.add_argument("--only", choices=("new", "old"), default=None,
                     help="measure one variant (the old one takes minutes per scan)")
+    ap.add_argument("--sweep", nargs="?", const=str(REPO / "experiments" / "models.toml"),
+                    default=None, metavar="TOML",
+                    help="compare a sweep's settle / hold rates with old vs new parts")
     args = ap.parse_args(argv)
+    if args.sweep:
+        return fidelity(Path(args.sweep))
     names = [n for n in args.objects.split(",") if n]
     if args.models:
         from harness.geometry.models import model_names
