@@ -387,3 +387,46 @@ def test_a_grasp_thrown_out_is_dropped_wherever_the_mesh_origin_lies(box):
     assert (a.status == "dropped").sum() >= 2  # some disturbances throw the box out
     assert (a.status != "unstable").all() and (b.status != "unstable").all()
     assert (a.held.to_numpy() == b.held.to_numpy()).all()
+
+
+def test_thin_internal_force_set_gets_the_fallback_grip_and_settles(box):
+    """A grasp FC at mu but not at friction_use * mu has no balanced grip with the 10 %
+    margin: the fallback (99 %) gives it one, in equilibrium and inside the cones, and it
+    then settles, where the unbalanced equal squeeze pushed it out of the hand."""
+    from harness.analytic import metrics
+    from harness.sim.controllers import model_grip
+    mu, grip = 0.5, 10.0
+    ss = box.surface_samples(300, seed=0)
+    idx = np.random.default_rng(5).integers(0, len(ss), (4000, 4))
+    p, n = ss.points[idx], ss.normals[idx]
+    # FC with 8 inscribed edges at 0.97 mu (so inside the LP's 16 edges at 0.99 mu) and
+    # not FC even with circular cones at 0.9 mu (so no grip exists with the margin)
+    wide = metrics.score_grasps(p, n, box.center_mass, box.rho,
+                                metrics.ScoreConfig(mu=0.97 * mu, metrics=("l1",)))
+    tight = metrics.score_grasps(p, n, box.center_mass, box.rho,
+                                 metrics.ScoreConfig(mu=0.9 * mu, metrics=("l1", "exact")))
+    thin = np.flatnonzero(wide.force_closure & ~tight.fc_exact)
+    on, off = ShakeConfig(), ShakeConfig(friction_use_fallback=0.0)
+    found = []
+    for g in thin:
+        f, ok = model_grip(p[g], n[g], box.center_mass, box.rho, mu, grip, on)
+        if not ok:
+            continue  # the normal-force bounds rule it out too
+        assert not model_grip(p[g], n[g], box.center_mass, box.rho, mu, grip, off)[1]
+        r = p[g] - box.center_mass
+        assert_arrays_close(f.sum(0), np.zeros(3), atol=1e-8)
+        assert_arrays_close(np.cross(r, f).sum(0), np.zeros(3), atol=1e-8)
+        normal = -np.sum(f * n[g], axis=1)
+        tang = np.linalg.norm(f + normal[:, None] * n[g], axis=1)
+        assert np.all(tang <= 0.99 * mu * normal + 1e-9)
+        found.append(g)
+        if len(found) == 2:
+            break
+    assert len(found) == 2, f"only {len(found)} thin grasps among {len(thin)} candidates"
+    gs = GraspSet(idx[found], p[found], n[found], object="box")
+    with_fb = _shake(box, gs, magnitudes=(0.05,), window_s=0.1)
+    without = _shake(box, gs, magnitudes=(0.05,), window_s=0.1, friction_use_fallback=0.0)
+    ctl = with_fb[with_fb.control]
+    assert ctl["grip_balanced"].all() and ctl["settled"].all()
+    assert not without[without.control]["grip_balanced"].any()
+    assert not without[without.control]["settled"].all()

@@ -72,6 +72,14 @@ def model_grip(points, normals, com, rho: float, mu: float, grip_force_n: float,
     external: (6,) known load (N, N m about com) the grip carries too (the weight)."""
     f, ok = grip_forces(points, normals, com, rho, grip_force_n, mu, shake.friction_use,
                         shake.grip_force_bounds, external=external)
+    fallback = shake.friction_use_fallback
+    if not ok and fallback > shake.friction_use:
+        # A grasp whose internal forces need more than friction_use of the cones (a small
+        # eps: the set of balanced internal forces is thin) gets a grip with a smaller
+        # margin instead of the unbalanced equal squeeze, which would push it out of the
+        # hand before any disturbance; every grasp balanced at friction_use keeps its grip.
+        f, ok = grip_forces(points, normals, com, rho, grip_force_n, mu, fallback,
+                            shake.grip_force_bounds, external=external)
     return world_forces(f, normals), ok
 
 

@@ -159,6 +159,7 @@ class ShakeConfig:
     geometry_tol_deg: float = 15.0       # ... and normal angle
     jam_force_ratio: float = 2.0         # a tip force > this x the per-finger limit: jammed
     friction_use: float = 0.9            # balanced forces stay within this fraction of mu
+    friction_use_fallback: float = 0.99  # ... or this one when none fits the first (0: off)
     grip_force_bounds: tuple[float, float] = (0.1, 2.5)  # balanced normals, x grip
     force_correction_max_m: float = 0.001  # the one force-feedback step moves targets <= this
     min_contact_force_ratio: float = 0.25  # each fingertip must press >= this x its force
@@ -230,6 +231,9 @@ class ShakeConfig:
         _real(self, "geometry_tol_deg", 0.0, 180.0)
         _real(self, "jam_force_ratio", 1.0, 1e6)
         _real(self, "friction_use", 0.0, 1.0, hi_open=True)
+        if self.friction_use_fallback != 0:
+            _real(self, "friction_use_fallback", self.friction_use, 1.0, lo_open=False,
+                  hi_open=True)
         try:
             lo_b, hi_b = (float(x) for x in self.grip_force_bounds)
         except (TypeError, ValueError):
