@@ -33,10 +33,17 @@ def run(args) -> int:
             print(f"report: {text} ({time.perf_counter() - t0:.1f}s)", file=sys.stderr,
                   flush=True)
 
-    say("verifying the tables ...")
-    for note in verify_folder(out):
-        say(f"note: {note}")
-    nums = write_report(out, progress=say)
+    # The verification's lines wait for the first stage of the report: a folder refused
+    # there (no tables, unfinished) gets its one error line and nothing else.
+    pending = ["tables verified against the folder's records"] + \
+        [f"note: {n}" for n in verify_folder(out)]
+
+    def stage(text: str) -> None:
+        while pending:
+            say(pending.pop(0))
+        say(text)
+
+    nums = write_report(out, progress=stage)
     say("done")
     print(f"{Path(args.dir) / 'report.md'}: {nums['grasps']} grasps, {nums['trials']} trials, "
           f"{len(nums['plots'])} plots")

@@ -128,7 +128,9 @@ def verify_folder(out_dir: str | Path) -> list[str]:
                 f"{out_dir / t} has {got} rows; its {len(want)} ok task(s) recorded "
                 f"{sum(want)} in their markers (tasks/*.json): the table is damaged or "
                 f"incomplete; {_fix(out_dir)}")
-    recorded = _report_tables(out_dir)
+    # the digests the sweep recorded when it sealed the folder, then those of the last
+    # report (a folder sealed by an older harness has only the latter)
+    recorded = {**_report_tables(out_dir), **(rec.get("tables") or {})}
     for t, want in recorded.items():
         p = out_dir / t
         if t not in TABLES or not isinstance(want, dict) or not p.is_file():
@@ -136,8 +138,8 @@ def verify_folder(out_dir: str | Path) -> list[str]:
         got = file_digest(p)
         if got["sha256"] != want.get("sha256"):
             raise DamagedResultsError(
-                f"{p} changed since this sweep's report read it ({got['rows']} rows, "
-                f"{got['bytes']} bytes; report.json records {want.get('rows')} rows, "
+                f"{p} changed since the sweep wrote it ({got['rows']} rows, "
+                f"{got['bytes']} bytes; the folder records {want.get('rows')} rows, "
                 f"{want.get('bytes')} bytes and another SHA-256); {_fix(out_dir)}")
     return []
 

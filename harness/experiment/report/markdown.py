@@ -98,9 +98,10 @@ def write_report(out_dir: str | Path, progress=None) -> dict:
     out_dir = Path(out_dir)
     if not (out_dir / "grasps.csv").is_file() and (out_dir / COMMON_MD).is_file():
         return _write_common_only_report(out_dir)
-    say("tables ...")
+    # (said once the tables loaded: a folder that has none fails with its one line)
     digests = table_digests(out_dir)
     tables = load_tables(out_dir)
+    say(f"tables read: {len(tables['grasps'])} grasps, {len(tables['trials'])} trials")
     cfg = report_config(out_dir)
     g = prepare_grasps(tables["grasps"])
     drawn = Drawn(out_dir)
@@ -268,8 +269,14 @@ def _strategy_findings(f: dict, nums: dict) -> list[str]:
             parts.append(txt)
         exact = [x for x in nums["strategies"] if x["fc_per_s_uncapped"] is not None]
         best_exact = max(exact, key=lambda x: x["fc_per_s_uncapped"]) if exact else None
-        t = ("- **Speed**: distinct FC grasps per second of planning (found × FC ratio ÷ "
-             "plan_s, timings.csv): " + ", ".join(parts) + f". **{r['best']}** is the "
+        exact_all = all(x["rate_kind"] == "exact" for x in nums["strategies"]
+                        if x["fc_per_s"] is not None)
+        basis = "found_total" if exact_all else "found"
+        t = ("- **Speed**: distinct FC grasps per second of planning "
+             f"({basis} × FC ratio ÷ plan_s, timings.csv"
+             + ("; found_total counts every distinct grasp the budget found, so the "
+                "max_grasps cap does not bound it" if exact_all else "") + "): "
+             + ", ".join(parts) + f". **{r['best']}** is the "
              f"fastest" + (f"; against {r['runner_up']}: {r['verdict']}"
                           if "runner_up" in r else ""))
         if any(x["tasks_capped"] for x in nums["strategies"]):
@@ -552,8 +559,10 @@ def _strategy_section(nums: dict) -> list[str]:
            f"{cap} per task; scored = the uniform random subset scored and shaken "
            "(planner.keep_grasps); FC ratio over the scored grasps; **FC/s = found × FC "
            "ratio / planning wall time** (timings.csv plan_s, summed over tasks; "
-           "wall-clock, varies run to run; 95 % CI resampling tasks), **≥ where a task hit "
-           "max_grasps** (a lower bound: timings.csv does not record the uncapped count); "
+           "wall-clock, varies run to run; 95 % CI resampling tasks), with found_total "
+           "(distinct grasps the budget found before the cap kept a subset) in place of "
+           "found where timings.csv has it; in an older folder, **≥ where a task hit "
+           "max_grasps** (a lower bound); "
            "FC/s below cap = the same over the tasks below max_grasps (exact); distinct "
            "contacts = distinct surface samples used by the scored grasps (at most 4 × "
            "scored); ε median [q25, q75] of the raw ε (objects pooled) and ε norm. = ε / "

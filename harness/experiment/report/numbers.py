@@ -477,11 +477,12 @@ def strategy_rows(g, tm, max_grasps: int | None = None) -> list[dict]:
     ``found``: grasps the planner returned (timings.csv); ``fc_ratio``: fraction of the
     scored grasps (a uniform random subset of those found, planner.keep_grasps) that are
     force closure; ``fc_per_s`` = found x fc_ratio / planning wall time (timings.csv
-    ``plan_s``, summed over tasks). ``found`` is capped at ``max_grasps`` (the planner
-    keeps a uniform subset of what its budget found, and timings.csv does not record the
-    uncapped count), so where a task hit the cap (``tasks_capped``) the rate is a lower
-    bound (``rate_kind``); ``fc_per_s_uncapped`` is the exact rate over the tasks below
-    the cap. ``fc_per_s_ci``: 95 % bootstrap CI, tasks resampled.
+    ``plan_s``, summed over tasks). The rate uses timings.csv ``found_total`` (distinct
+    grasps the budget found, before ``max_grasps`` kept a uniform subset) where the sweep
+    recorded it: then it is exact. Older folders have only ``found``, capped at
+    ``max_grasps``: where a task hit the cap (``tasks_capped``) the rate is a lower bound
+    (``rate_kind``), and ``fc_per_s_uncapped`` is the exact rate over the tasks below it.
+    ``fc_per_s_ci``: 95 % bootstrap CI, tasks resampled.
     ``distinct_contacts``: distinct surface samples (task, sample index s0..s3; or task,
     contact point where the index is missing) used by the scored grasps. ``eps_norm_*``:
     ε / the object's median FC ε (:func:`normalised_eps`), pooled over objects.
@@ -508,6 +509,14 @@ def strategy_rows(g, tm, max_grasps: int | None = None) -> list[dict]:
         en = en[np.isfinite(en)]
         capped = (found_t >= max_grasps) if max_grasps and len(found_t) else \
             np.zeros(len(found_t), bool)
+        total_t = _as_float(ts["found_total"]).to_numpy() if "found_total" in ts \
+            and len(ts) else np.zeros(0)
+        exact = bool(len(total_t)) and bool(np.isfinite(total_t).all())
+        if exact:
+            # distinct grasps the budget found before max_grasps kept a subset (timings.csv
+            # found_total, newer sweeps): the rate is exact, not bounded by the cap
+            found_t, capped = total_t, np.zeros(len(total_t), bool)
+            fc_found = float(total_t.sum()) * fc_ratio
         rate_ci = [None, None]
         uncapped = None
         if len(plan) and math.isfinite(fc_ratio):
@@ -530,7 +539,7 @@ def strategy_rows(g, tm, max_grasps: int | None = None) -> list[dict]:
                "fc_ratio": _num(fc_ratio), "fc_found": _num(fc_found),
                "fc_per_s": _num(fc_found / plan_s) if plan_s > 0 else None,
                "fc_per_s_ci": rate_ci, "tasks_capped": int(capped.sum()),
-               "rate_kind": "exact" if max_grasps and not capped.any() else
+               "rate_kind": "exact" if exact or (max_grasps and not capped.any()) else
                ("lower bound" if capped.any() else "unknown cap"),
                "fc_per_s_uncapped": uncapped,
                "distinct_contacts": distinct_contacts(gs), "eps_column": ecol,
