@@ -104,7 +104,7 @@ def main(argv=None) -> int:
 
     mu = 0.6
     search = CommonConfig(mu=mu, q_min=0.1, distance_tol=0.05)
-    plan = PlanConfig(strategy=args.strategy, mu=mu, samples=args.samples,
+    plan = PlanConfig(strategy=args.strategy, mu=mu, surface="mesh", samples=args.samples,
                       time_limit_s=args.plan_time, max_members=args.max_members,
                       max_iterations=args.iterations or None)
     task = CommonTaskConfig(grasps_per_object=args.grasps, validate_configs=args.configs)

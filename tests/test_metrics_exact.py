@@ -129,17 +129,18 @@ def test_inradius_of_a_point_set_equals_its_qhull_inradius(box, rng):
 
 
 # ---- circular cones -----------------------------------------------------------------------
-@pytest.mark.slow  # the 128-gon reference hull: ~90 s
+@pytest.mark.slow  # the 64-gon reference hull: ~10 s (a 128-gon one took ~80 s)
 def test_exact_between_inscribed_and_circumscribed_polygons(box, rng):
-    p, n = fc_grasps(box, 1, rng)  # one grasp: the 128-gon hull (512 wrenches) is slow
+    p, n = fc_grasps(box, 1, rng)  # one grasp: the 64-gon hull (256 wrenches) is slow
     ex = score_grasps(p, n, box.center_mass, box.rho, EXACT).eps_l1_exact
     gaps = []
-    for m in (8, 32, 128):
+    for m in (8, 32, 64):
         lo, hi = polygon_eps(p, n, box, m), polygon_eps(p, n, box, m, True)
         assert (lo <= ex * (1 + 1e-7)).all() and (ex <= hi * (1 + 1e-7)).all(), m
         gaps.append(hi - lo)
     assert (gaps[1] < gaps[0]).all() and (gaps[2] < gaps[1]).all()
-    assert (gaps[2] < 0.02 * gaps[0]).all()  # ~ (1 - cos(pi/m)): 16x per 4x edges
+    # the bracket closes like sec(pi/m) - 1: 0.0146 x from 8 to 64 edges (0.0166 here)
+    assert (gaps[2] < 0.02 * gaps[0]).all()
 
 
 def test_grasp_fc_only_with_circular_cones_gets_positive_eps(box):

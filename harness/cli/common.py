@@ -67,7 +67,7 @@ def run(args) -> int:
         raise OutputError(f"--out {out} is a file; give a folder")
     search = CommonConfig(distance_tol=args.tolerance, angle_tol_deg=args.angle_tol,
                           mu=args.mu, q_min=args.q_min)
-    plan = PlanConfig(strategy=args.strategy, mu=args.mu, samples=args.samples,
+    plan = PlanConfig(strategy=args.strategy, mu=args.mu, surface="mesh", samples=args.samples,
                       time_limit_s=args.plan_time,
                       max_iterations=args.iterations if args.iterations else None,
                       max_members=args.max_members if args.max_members else None)

@@ -654,8 +654,10 @@ def common_stage_configs(cfg) -> tuple:
     if c is None:
         raise ConfigError("[common]: the config has no [common] section")
     mu = float(cfg.friction.mu[0])
+    # surface="mesh": the search poses and snaps configurations onto each object's mesh
+    # (surface_index), so its grasps are planned on the same surface (docs/common.md)
     plan = PlanConfig(strategy=c.strategy, mu=mu, cone_edges=cfg.friction.cone_edges,
-                      samples=c.samples, time_limit_s=c.plan_time_s,
+                      surface="mesh", samples=c.samples, time_limit_s=c.plan_time_s,
                       max_iterations=c.iterations or None, max_members=c.max_members or None)
     search = CommonConfig(distance_tol=c.tolerance, angle_tol_deg=c.angle_tol_deg, mu=mu,
                           q_min=c.q_min)
