@@ -74,6 +74,19 @@ def test_evaluate_a_concave_mesh_in_millimetres(tmp_path, capsys):
     assert any(m in findings for m in ("ε_L1", "ε_Linf", "GWS volume", "P(FC)", "FC"))
 
 
+@pytest.mark.parametrize("what", ["missing", "directory", "not_a_mesh"])
+def test_evaluate_bad_input_is_one_line_exit_2(tmp_path, capsys, what):
+    path = {"missing": tmp_path / "nope.stl", "directory": tmp_path}.get(what)
+    if what == "not_a_mesh":
+        path = tmp_path / "notes.stl"
+        path.write_text("this is not a mesh\n")
+    rc = main(["evaluate", str(path), "--out", str(tmp_path / "out")])
+    err = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
+    assert rc == 2
+    assert len(err) == 1 and err[0].startswith("harness evaluate: error:"), err
+    assert not (tmp_path / "out").exists()
+
+
 @pytest.mark.slow
 def test_run_objects_and_scale_override_the_config(tmp_path):
     mesh = l_prism_mm(tmp_path / "bracket.stl")

@@ -56,8 +56,12 @@ def run(args) -> int:
     opts = EvaluateOptions(scale=args.scale, density=args.density, mu=tuple(args.mu),
                            strategies=tuple(args.strategies), keep_grasps=args.grasps,
                            repetitions=args.repetitions, seed=args.seed)
-    say("[1/4] checking the objects ...")
-    cfg = evaluate_config(list(args.objects), opts, say=say)
+    # The stage's lines are held until the objects are valid: bad input is one line.
+    held: list[str] = []
+    cfg = evaluate_config(list(args.objects), opts, say=held.append)
+    say(f"[1/4] {len(cfg.objects.names)} object(s) checked")
+    for line in held:
+        say(line)
     _describe(cfg, say)
     say("[2/4] convex decomposition (CoACD, cached) ...")
     t0 = time.perf_counter()
