@@ -598,6 +598,13 @@ def test_findings_name_a_metric_and_strategies_of_the_data(tmp_path, rng):
     head = md.split("## Sweep")[0]
     assert "## Findings" in head and f"`{m['best']}`" in head
     assert f["hold"]["best"] in head and "Lost before the disturbance" in head
+    # the never-settled grasps split into FC (per strategy) and not FC, counted from the data
+    lost = df[~df["settled"].astype(bool)]
+    fc = lost["force_closure"].astype(bool)
+    assert lost.shape[0] > 0
+    assert f"not force closure: {int((~fc).sum())}" in head
+    for strat, n in lost[fc]["strategy"].value_counts().items():
+        assert f"{strat} {n}" in head.split("force-closure grasps among them:")[1]
     # the metric answer is given once (not once per population x scope)
     assert md.count("predicts held-in-all best") == 1
     _strict_json(tmp_path / "report.json")

@@ -313,6 +313,10 @@ def _loss_findings(lo: dict, nums: dict) -> list[str]:
         bits.append("grasp units never disturbed (did not settle), by status: " + "; ".join(
             f"{st} {n} (" + ", ".join(f"{o} {v[st]}" for o, v in per.items() if v.get(st))
             + ")" for st, n in by.items()))
+        fc_lost = lo.get("not_disturbed_fc_by_strategy") or {}
+        bits.append("force-closure grasps among them: " + (
+            ", ".join(f"{k} {v}" for k, v in fc_lost.items()) if fc_lost else "none")
+            + f"; not force closure: {lo.get('not_disturbed_non_fc', 0)}")
     else:
         bits.append("every shaken grasp settled")
     geo = lo.get("geometry_mismatch_by_object") or {}

@@ -650,9 +650,21 @@ def losses(g, tm, errors, settle_rows: list[dict]) -> dict:
             if k not in skip and isinstance(v, (int, float)) and v:
                 o[k] = o.get(k, 0) + int(v)
     geometry = {o: v.get("geometry_mismatch", 0) for o, v in per_obj.items()}
+    # Which of the never-disturbed grasps were force closure (per strategy): the random
+    # control's non-FC grasps cannot settle, and folding them in hides the planners' losses.
+    fc_lost: dict[str, int] = {}
+    non_fc_lost = 0
+    if len(g) and {"settled", "force_closure", "strategy"} <= set(g.columns):
+        lost = ~_as_bool(g["settled"]).to_numpy(bool)
+        fc = _as_bool(g["force_closure"]).to_numpy(bool)
+        non_fc_lost = int((lost & ~fc).sum())
+        for strat, n in g.loc[lost & fc, "strategy"].astype(str).value_counts(
+                sort=False).items():
+            fc_lost[strat] = int(n)
     return {"failed_tasks": failed, "empty_tasks": empty,
             "not_disturbed_by_object": {o: v for o, v in per_obj.items() if v},
-            "geometry_mismatch_by_object": geometry}
+            "geometry_mismatch_by_object": geometry,
+            "not_disturbed_fc_by_strategy": fc_lost, "not_disturbed_non_fc": non_fc_lost}
 
 
 def _best_two(items: list[tuple[str, float | None, list]]):
