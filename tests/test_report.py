@@ -537,7 +537,7 @@ def test_break_predictors_rank_the_metrics_by_spearman_with_the_weakest_break(tm
     """Ramp profile: every trial breaks; the break, not 'held', is the outcome."""
     from scipy.stats import spearmanr
 
-    from harness.experiment.report import _resampled_spearman
+    from harness.experiment.stats import resampled_spearman as _resampled_spearman
     df, _ = _synthetic(tmp_path, rng, n=40, unsettled=0.0)
     tr = pd.read_csv(tmp_path / "trials.csv")
     tr["profile"] = "ramp"

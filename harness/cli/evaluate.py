@@ -62,21 +62,22 @@ def run(args) -> int:
     say(f"[1/4] {len(cfg.objects.names)} object(s) checked")
     for line in held:
         say(line)
-    _describe(cfg, say)
+    objects = _describe(cfg, say)
     say("[2/4] convex decomposition (CoACD, cached) ...")
     t0 = time.perf_counter()
-    _decompose(cfg, say)
+    _decompose(cfg, objects, say)
     say(f"[2/4] decomposition done in {time.perf_counter() - t0:.1f}s")
     say("[3/4] planning, scoring and shaking ...")
     return execute(cfg, args, prog="evaluate", report_stage="[4/4] ")
 
 
-def _describe(cfg, say) -> None:
-    """One line per object: faces, size, mass and the repairs the loader made."""
+def _describe(cfg, say) -> list:
+    """One line per object (faces, size, mass, the loader's repairs); the loaded objects."""
     from pathlib import Path
 
     from harness.geometry.objects import load_object
     o = cfg.objects
+    objects = []
     for name in o.names:
         obj = load_object(cfg.object_source(name), scale=o.scale, density=o.density)
         ext = " x ".join(f"{e * 100:.3g}" for e in obj.extents)
@@ -84,18 +85,17 @@ def _describe(cfg, say) -> None:
         say(f"{Path(name).name}: {obj.face_count} faces, {ext} cm, {obj.mass:.3g} kg"
             + (" (mass from the convex hull: not watertight)" if obj.hull_mass_properties
                else "") + repairs)
+        objects.append((name, obj))
+    return objects
 
 
-def _decompose(cfg, say) -> None:
+def _decompose(cfg, objects: list, say) -> None:
     """Decompose each object once here, so the workers read the parts from the cache and
     the user sees CoACD's progress (parts, time) before any task starts."""
     from pathlib import Path
 
     from harness.geometry.decomposition import decompose
-    from harness.geometry.objects import load_object
-    o = cfg.objects
-    for name in o.names:
-        obj = load_object(cfg.object_source(name), scale=o.scale, density=o.density)
+    for name, obj in objects:
         dec = decompose(obj, cfg.coacd, progress=say)
         say(f"{Path(name).name}: {dec.n_parts} convex part(s), volume {dec.volume_ratio:.3f} x "
             f"the mesh ({dec.method}, {dec.origin})")

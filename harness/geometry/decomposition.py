@@ -117,14 +117,11 @@ class CoacdParams:
       No part budget (``max_convex_hull``) by default: capping the cup at 24 parts
       put it at 1.079 x.
     * ``mcts_iterations=20`` (CoACD: 150; README range 60-2000, our floor 20) and
-      ``max_input_faces=2000`` (ours: the mesh is decimated to 2,000 faces before CoACD),
-      measured 2026-12-21 on the loaded 2-core machine (benchmarks/decomposition.py,
-      old/new in one process): CoACD's time is its tree search, ~ iterations x the faces
-      every cut clips. On a 4,212-face duck 60 -> 20 iterations gave 37 -> 10 s at the
-      same 11 parts and 1.008 x; decimating to 1,500 faces 37 -> 4.7 s (9 parts, 1.010 x).
-      Torus: 14 -> 15 parts, 1.022 -> 1.020 x; cup 48 -> 44 parts, 1.028 -> 1.040 x.
-      ``resolution`` 2000 -> 1000 halved the duck's time too but moved the cup to 51
-      parts, so it stays (it is how finely CoACD measures concavity).
+      ``max_input_faces=2000`` (ours: the mesh is decimated to 2,000 faces before CoACD):
+      CoACD's time is its tree search, ~ iterations x the faces every cut clips, so both
+      cut the time several-fold at nearly the same parts and volume (the measurements:
+      docs/protocol.md, "Convex decomposition"). ``resolution`` stays at 2000: it is how
+      finely CoACD measures concavity, and halving it moved the cup's parts.
     * ``preprocess_mode="auto"``: CoACD remeshes (manifold preprocessing, which can
       inflate thin walls) only when the input is not 2-manifold; the built-ins and
       repaired watertight meshes skip it ("off" gave identical parts on them).
@@ -465,11 +462,10 @@ def _coacd_input(mesh, params: CoacdParams) -> tuple[np.ndarray, np.ndarray]:
         return v, f
     import fast_simplification
     import trimesh
-    # A closed input must stay closed, or CoACD remeshes it (preprocess "auto"): measured
-    # on cracker_box at 2,000 faces (decimated with a pinched edge), 8 parts 1.068 x in
-    # 147 s against 11 parts 1.013 x from the full mesh. The first closed result of a few
-    # growing targets goes (cracker_box: 3,000); none closed (master_chef_can, genus > 0,
-    # 2k-8k tried): the full mesh.
+    # A closed input must stay closed, or CoACD remeshes it (preprocess "auto"), which
+    # is slower and fattens the parts (cracker_box: docs/protocol.md). The first closed
+    # result of a few growing targets goes; where none is closed (a mesh of genus > 0),
+    # the full mesh.
     for grow in (1.0, 1.5, 2.0, 3.0, 4.0):
         n = int(grow * target)
         if n >= len(f):
@@ -597,7 +593,7 @@ def _checker(obj, extra: tuple[str, ...] = ()) -> Callable[[dict[str, np.ndarray
     ``VOLUME_RATIO_BAND`` or the very ratio a warning recorded when it was computed (so a
     genuinely out-of-band result is not recomputed on every load); a hull ("convex",
     "convex_hull") must be the mesh's hull. Parts scaled or swapped under a recomputed
-    checksum fail here (issue: parts x0.8, 0.51 x the mesh volume, passed before).
+    checksum fail here, which a checksum alone cannot catch.
     """
     box = np.asarray(obj.bounds, dtype=float)
     slack = BOUNDS_TOL_REL * float(np.max(box[1] - box[0]))

@@ -51,9 +51,9 @@ MIN_DISTANCE_REL = 1e-9  # p closer than this * rho to a sample: no line directi
 SAMPLE_CHUNK = 1 << 16  # 4-subsets drawn per chunk when a point is sampled
 # grasps_per_point: the first chunk of draws (doubling up to SAMPLE_CHUNK), and the share of
 # an enumerable point's C(k, 4) that may be drawn before enumerating it instead. A draw
-# (random_quadruples + positively_spanning) costs ~4 enumerated subsets (1.0 vs 3.8 M/s
-# measured on the shared 2-core machine), so 1/16 of the subsets drawn is ~1/4 of one
-# enumeration, the most the early stop can add to a point that has fewer than ~16 K.
+# (random_quadruples + positively_spanning) costs about 4 enumerated subsets
+# (docs/planners.md), so 1/16 of the subsets drawn is ~1/4 of one enumeration, the most
+# the early stop can add to a point that has fewer than ~16 K.
 K_FIRST_CHUNK = 1 << 10
 K_DRAW_FRACTION = 16
 
@@ -317,14 +317,11 @@ class ConcurrentPlanner(Planner):
 
         Uniform draws, the first K distinct spanning ones kept (successive distinct
         draws are a uniform sample without replacement), stop as soon as K are found:
-        about K / (spanning fraction) draws instead of all C(k, 4) subsets. Issue: the
-        old code enumerated (or drew enumerate_limit subsets for) the whole point before
-        picking K, and a time limit inside the point discarded everything (0 grasps
-        after 655,360 subsets of the l_shape's first near_cm point, where plain
-        enumeration kept 43,693). Where the draws do not reach K within
-        ``total / K_DRAW_FRACTION`` (few spanning subsets: a draw costs ~4 enumerated
+        about K / (spanning fraction) draws instead of all C(k, 4) subsets. Where the
+        draws do not reach K within ``total / K_DRAW_FRACTION``
+        (few spanning subsets: a draw costs ~4 enumerated
         subsets, so at most ~1/4 of an enumeration), an enumerable point is enumerated
-        and K picked from all of it, as before; a sampled point keeps drawing up to
+        and K picked from all of it; a sampled point keeps drawing up to
         enumerate_limit, as a plain sampled point does. A time limit inside the point
         keeps what was found (as plain enumeration does).
         """
@@ -402,8 +399,8 @@ class ConcurrentPlanner(Planner):
 def _skip_draws(rng: np.random.Generator, k: int, draws: int) -> None:
     """Consume exactly the random numbers sampled_quadruples(v (k, 3), draws) would, without
     testing anything (~1/12 of its time): skipping a point that cannot span then leaves
-    the Generator where it was before the skip existed, so every later point, and every
-    sweep's grasps, are unchanged."""
+    the Generator where testing the point would have, so every later point, and every
+    sweep's grasps, are the same with or without the skip."""
     for s in range(0, int(draws), SAMPLE_CHUNK):
         size = min(SAMPLE_CHUNK, int(draws) - s)
         for j in range(4):  # random_quadruples: one bounded draw per column

@@ -41,7 +41,7 @@ from harness.experiment.report.pictures import (
     plot_grasp_pictures,
     visible_contacts,
 )
-from harness.experiment.report.plots import plot_calibration_deciles, plot_hold_vs_eps
+from harness.experiment.report.plots import plot_hold_vs_eps, plot_reliability
 from harness.experiment.stats import (
     auc,
     auc_bootstrap_ci,
@@ -53,11 +53,8 @@ from harness.experiment.stats import (
     spearman,
 )
 
-# its name before it moved to stats.py (tests import it from here)
-_resampled_spearman = resampled_spearman
-
 __all__ = ["auc", "auc_bootstrap_ci", "binned_hold_rate", "cluster_bootstrap_ci",
            "compute_numbers", "distinct_contacts", "load_tables", "paired_auc_difference",
-           "picture_mesh", "plot_calibration_deciles", "plot_grasp_pictures",
-           "plot_hold_vs_eps", "predictor_rows", "prepare_grasps", "resampled_spearman",
+           "picture_mesh", "plot_grasp_pictures", "plot_hold_vs_eps", "plot_reliability",
+           "predictor_rows", "prepare_grasps", "resampled_spearman",
            "roc_curve", "spearman", "visible_contacts", "write_report"]

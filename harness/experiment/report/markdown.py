@@ -25,9 +25,9 @@ from harness.experiment.report.pictures import (
 )
 from harness.experiment.report.plots import (
     plot_breaking,
-    plot_calibration_deciles,
     plot_eps_by_strategy,
     plot_hold_vs_eps,
+    plot_reliability,
     plot_roc,
 )
 
@@ -81,7 +81,6 @@ def report_config(out_dir: Path) -> dict:
             "grip_force_n": cfg.shake.grip_force_n, "note": ""}
 
 
-_object_file_name = picture_file_name  # its name before it moved to pictures.py
 
 
 def write_report(out_dir: str | Path, progress=None) -> dict:
@@ -140,7 +139,7 @@ def _write_report(out_dir: Path, say, digests, tables, cfg, g, pictures_job, dra
                ("roc.png", lambda p: len(g) and plot_roc(g, p)),
                ("eps_by_strategy.png", lambda p: len(g) and plot_eps_by_strategy(g, p)),
                ("breaking_vs_eps.png", lambda p: len(g) and plot_breaking(g, trials, grip, p))]
-    drawers.append(("calibration.png", lambda p: len(g) and plot_calibration_deciles(g, p)))
+    drawers.append(("calibration.png", lambda p: len(g) and plot_reliability(g, p)))
     if nums["fidelity"]:
         from harness.experiment.fidelity import plot_break_vs_capacity
         drawers.append(("fidelity.png", lambda p: plot_break_vs_capacity(trials, p)))
@@ -233,28 +232,29 @@ def _verdict_text(a: dict) -> str:
                                             if v == "ahead" else v)
 
 
+def _runner_up_text(b: dict) -> str:
+    """"; next X v [CI]; difference d [CI]: verdict" of a Findings entry ("" without one)."""
+    if "runner_up" not in b:
+        return ""
+    return (f"; next {b['runner_up']} {_f(b['runner_up_value'])} {_ci(b['runner_up_ci'])}; "
+            f"difference {_f(b['difference'], '+.3f')} {_ci(b['difference_ci'], '+.3f')}: "
+            f"{_verdict_text(b)}")
+
+
 def _strategy_findings(f: dict, nums: dict) -> list[str]:
     L = []
     h = f.get("hold") or {}
     if "best" in h:
         t = (f"- **Hold**: **{h['best']}** gives the most grasps held in every disturbance "
              f"(end to end): {_f(h['value'])} {_ci(h['ci'])} of its shaken grasps")
-        if "runner_up" in h:
-            t += (f"; next {h['runner_up']} {_f(h['runner_up_value'])} "
-                  f"{_ci(h['runner_up_ci'])}; difference {_f(h['difference'], '+.3f')} "
-                  f"{_ci(h['difference_ci'], '+.3f')}: {_verdict_text(h)}")
-        L.append(t + ".")
+        L.append(t + _runner_up_text(h) + ".")
     e = f.get("eps") or {}
     if "best" in e:
         lab = _label(e["column"])
         t = (f"- **ε**: **{e['best']}** plans the highest {lab}, normalised per object (÷ "
              f"the object's median {lab} over its FC grasps, so objects of different ε "
              f"scales pool): median {_f(e['value'])} {_ci(e['ci'])}")
-        if "runner_up" in e:
-            t += (f"; next {e['runner_up']} {_f(e['runner_up_value'])} "
-                  f"{_ci(e['runner_up_ci'])}; difference {_f(e['difference'], '+.3f')} "
-                  f"{_ci(e['difference_ci'], '+.3f')}: {_verdict_text(e)}")
-        L.append(t + ".")
+        L.append(t + _runner_up_text(e) + ".")
     r = f.get("rate") or {}
     if "best" in r:
         cap = nums.get("max_grasps")

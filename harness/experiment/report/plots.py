@@ -239,8 +239,6 @@ def plot_reliability(g, path: Path) -> bool:
     return True
 
 
-# its name before it became a reliability diagram (harness.experiment.report re-exports it)
-plot_calibration_deciles = plot_reliability
 
 
 def plot_eps_by_strategy(g, path: Path) -> bool:
