@@ -579,6 +579,9 @@ def test_break_predictors_rank_the_metrics_by_spearman_with_the_weakest_break(tm
 # ---------------------------------------------------------------------------------------
 def test_findings_name_a_metric_and_strategies_of_the_data(tmp_path, rng):
     df, _ = _synthetic(tmp_path, rng, n=120, unsettled=0.1)
+    tm = pd.read_csv(tmp_path / "timings.csv")
+    tm["found_total"] = tm["found"]  # the uncapped count: every rate is exact
+    tm.to_csv(tmp_path / "timings.csv", index=False)
     nums = write_report(tmp_path)
     f = nums["findings"]
     m = f["metric"]["end_to_end|fc_only"]
@@ -589,6 +592,9 @@ def test_findings_name_a_metric_and_strategies_of_the_data(tmp_path, rng):
     strategies = set(df["strategy"])
     for k in ("hold", "eps", "rate"):
         assert f[k]["best"] in strategies and f[k]["runner_up"] in strategies, k
+    # one task per strategy: a rate's CI (tasks resampled) does not exist, so no verdict
+    assert f["rate"]["ci"] == [None, None]
+    assert f["rate"]["verdict"].startswith("undecided: no CI")
     # held-in-all per strategy recomputed
     best = df[df["strategy"] == f["hold"]["best"]]
     assert_arrays_close(f["hold"]["value"], best["held_all"].mean())

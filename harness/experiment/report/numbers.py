@@ -738,8 +738,9 @@ def findings(g, nums: dict) -> dict:
         # higher, so the order is only decided when it is not
         ans["verdict"] = ("undecided: the runner-up's rate is a lower bound (max_grasps)"
                           if second["rate_kind"] != "exact" else
-                          "ahead" if lo_a is not None and hi_b is not None and lo_a > hi_b
-                          else "not distinguishable")
+                          "undecided: no CI (a rate's CI resamples tasks; this needs two or "
+                          "more per strategy)" if lo_a is None or hi_b is None else
+                          "ahead" if lo_a > hi_b else "not distinguishable")
     out["rate"] = ans
     out["losses"] = nums["losses"]
     return out
