@@ -15,16 +15,37 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    import time
     from pathlib import Path
 
     from harness.core.errors import HarnessError
-    from harness.experiment.report import write_report
-    from harness.experiment.report.folder import verify_folder
+    from harness.experiment.results import FolderBusyError, folder_lock, lock_owner
     out = Path(args.dir)
     if not out.exists():
         raise HarnessError(f"{out}: no such folder; give the results folder of a sweep "
                            "(harness run CONFIG writes results/<name>/ and prints it)")
+    owner = lock_owner(out)
+    if owner is not None:
+        raise FolderBusyError(_running(out, owner))
+    with folder_lock(out):  # the report's files join the sweep's record
+        return _report(out, args)
+
+
+def _running(out, owner: dict) -> str:
+    import socket
+    here = owner.get("host") == socket.gethostname()
+    who = f"pid {owner.get('pid')}" + ("" if here else f" on host {owner.get('host')}")
+    return (f"{out}: a sweep is running in it ({who}, since {owner.get('since', '?')}); its "
+            "report is written when it finishes: wait for it, then run harness report "
+            "again if you need to")
+
+
+def _report(out, args) -> int:
+    import time
+    from pathlib import Path
+
+    from harness.experiment.report import write_report
+    from harness.experiment.report.folder import verify_folder
+    from harness.experiment.results import record_report
     quiet = getattr(args, "quiet", False)
     t0 = time.perf_counter()
 
@@ -44,6 +65,7 @@ def run(args) -> int:
         say(text)
 
     nums = write_report(out, progress=stage)
+    record_report(out)
     say("done")
     print(f"{Path(args.dir) / 'report.md'}: {nums['grasps']} grasps, {nums['trials']} trials, "
           f"{len(nums['plots'])} plots")

@@ -21,6 +21,14 @@ from harness.core.errors import OutputError
 
 CSV_FLOAT_FORMAT = "%.17g"  # round-trips every float64 exactly
 
+# Open journals, {resolved folder: files written under it by this process}: a results
+# folder records exactly the files its sweep wrote (harness.experiment.results), so a file
+# a user put there, before or during the run, is never taken for the sweep's.
+_JOURNALS: dict[Path, set[Path]] = {}
+# {resolved folder: owns(relative path) -> bool}: a journaled write over an existing file
+# the folder's owner does not own moves that file aside first (see _keep_aside).
+_OWNS: dict[Path, Callable[[str], bool]] = {}
+
 
 def check_output_file(path: str | Path, what: str = "--out") -> Path:
     """A path that a file can be written to: not a folder, parent creatable and writable."""
@@ -61,13 +69,89 @@ def atomic_path(path: str | Path, suffix: str = ".tmp") -> Iterator[Path]:
         umask = os.umask(0)
         os.umask(umask)
         os.chmod(tmp, 0o666 & ~umask)
+        _keep_aside(path)
         os.replace(tmp, path)
+        note_written(path)
     except OSError as exc:
         Path(tmp).unlink(missing_ok=True)
         raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from None
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+@contextlib.contextmanager
+def journal(folder: str | Path, owns: Callable[[str], bool] | None = None
+            ) -> Iterator[set[Path]]:
+    """Record every file this process writes under ``folder`` (through :func:`atomic_path`
+    or :func:`note_written`) while the block runs; yields the set of resolved paths.
+
+    ``owns(relative path)``: whether an existing file there is the folder owner's to
+    replace; a write over one it does not own (nor wrote in this journal) moves the old
+    file aside to ``<name>.orig`` first, with a warning. Re-entrant: an inner journal of
+    the same folder shares the outer one.
+    """
+    key = Path(folder).expanduser().resolve()
+    if key in _JOURNALS:
+        yield _JOURNALS[key]
+        return
+    _JOURNALS[key] = written = set()
+    if owns is not None:
+        _OWNS[key] = owns
+    try:
+        yield written
+    finally:
+        del _JOURNALS[key]
+        _OWNS.pop(key, None)
+
+
+def _keep_aside(path: Path) -> None:
+    """Move an existing file that a journaled folder's owner does not own out of the way
+    of a write (to ``<name>.orig``, ``.orig.1``, ...)."""
+    if not _OWNS or not path.exists():
+        return
+    import warnings
+
+    from harness.core.errors import HarnessWarning
+    p = path.resolve()
+    for folder, owns in _OWNS.items():
+        if folder in p.parents and p not in _JOURNALS[folder] \
+                and not owns(str(p.relative_to(folder))):
+            dest = keep_as_orig(path)
+            warnings.warn(f"{path} was not written by this sweep: kept as {dest.name}",
+                          HarnessWarning, stacklevel=4)
+            return
+
+
+def keep_as_orig(path: str | Path) -> Path:
+    """Rename ``path`` to ``<name>.orig`` (``.orig.1``, ... when taken); the new path."""
+    path = Path(path)
+    dest, i = path.with_name(path.name + ".orig"), 0
+    while dest.exists():
+        i += 1
+        dest = path.with_name(f"{path.name}.orig.{i}")
+    os.replace(path, dest)
+    return dest
+
+
+def note_written(path: str | Path) -> None:
+    """Count ``path`` as written by this process in every open journal of a folder above
+    it (files another process wrote for us, e.g. a picture drawn in a worker)."""
+    if not _JOURNALS:
+        return
+    p = Path(path).expanduser().resolve()
+    for folder, written in _JOURNALS.items():
+        if folder in p.parents:
+            written.add(p)
+
+
+def journaled(folder: str | Path) -> list[str] | None:
+    """The files written under ``folder`` since its journal opened, relative, sorted; None
+    when no journal of it is open."""
+    key = Path(folder).expanduser().resolve()
+    if key not in _JOURNALS:
+        return None
+    return sorted(str(p.relative_to(key)) for p in _JOURNALS[key])
 
 
 def write_atomic(path: str | Path, data: str | bytes) -> None:

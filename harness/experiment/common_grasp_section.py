@@ -154,6 +154,8 @@ def _start_output(cfg, out_dir: Path, folder, ident: str) -> Path:
     if folder is not None:
         if folder.mode == "overwrite" and folder.remove:
             print(f"harness run: {folder.describe_removal()}", file=sys.stderr, flush=True)
+        for note in folder.notes:
+            print(f"harness run: {note}", file=sys.stderr, flush=True)
         remove_planned(folder)
     cdir = out_dir / COMMON_DIR
     cdir.mkdir(parents=True, exist_ok=True)

@@ -5,7 +5,8 @@ not write, never replaces another sweep's results unasked, and never trusts a ta
 marker without checking its files. The rules here:
 
 * **Ownership.** A results folder belongs to one sweep, recorded in ``sweep.json`` (the
-  resolved config's identity, and once a run has finished the list of files it wrote).
+  resolved config's identity, and the list of files it wrote: exactly those its process
+  wrote while it held the folder, harness.core.io.journal, never "every file there").
   A sweep writes only into an empty or new folder, or into its own folder with
   ``--resume`` (same resolved config), or into a previous sweep's folder with
   ``--overwrite``, which removes that sweep's files (and says which). Files that no sweep
@@ -18,6 +19,8 @@ marker without checking its files. The rules here:
   ``--overwrite`` of a folder whose owner is alive is refused (:class:`FolderBusyError`),
   a lock left by a dead process is taken over with a warning. The lock file is never
   listed, recorded or removed as a result file.
+* **Edits kept.** A report.md the user edited (its digest is not the recorded one) is
+  moved to ``report.md.orig`` before a new report is written (:func:`keep_edited`).
 * **Verified files.** A task's marker carries each file's row count and SHA-256
   (:func:`file_digest`); :func:`verify_files` re-checks them before a task is trusted on
   ``--resume`` or merged. :func:`seal_folder` records the merged tables' digests, so the
@@ -31,6 +34,7 @@ import fnmatch
 import hashlib
 import json
 import os
+import re
 import shutil
 import socket
 import time
@@ -40,24 +44,25 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from harness.core.errors import HarnessWarning, OutputError
-from harness.core.io import write_json_atomic
+from harness.core.io import journal, journaled, keep_as_orig, write_json_atomic
 
 RECORD = "sweep.json"
 RECORD_FORMAT = 1
 LOCK = "sweep.lock"
 TASKS_DIR = "tasks"
-# Top-level files a sweep (run + merge + report) writes. Plots are named by the report;
-# any PNG/Markdown is accepted in a folder that has a sweep record.
+# Top-level files a sweep (run + merge + report) writes under these names. Anything else
+# (plots, pictures, common/) is the sweep's only when its record lists it: the record
+# lists exactly what the sweep's process wrote (harness.core.io.journal), so a user's
+# notes or photos are never taken for results, whatever their name or extension.
 SWEEP_FILES = ("config.toml", "provenance.json", "grasps.csv", "trials.csv", "summary.csv",
                "timings.csv", "task_errors.csv", "report.md", "report.json", RECORD)
-SWEEP_PATTERNS = ("*.png", "*.md", ".*.tmp")
-# Task files: <task_id>.grasps.csv / .trials.csv / .json, and the atomic writer's temp files.
-TASK_PATTERNS = ("*.grasps.csv", "*.trials.csv", "*.json", ".*.tmp", "*.lock")
-# The common-grasp search's folder (harness.experiment.common_grasp_section.COMMON_DIR):
-# its files are listed in the record; a run killed mid-write leaves the atomic writer's
-# temp files there.
+# Task files: <task_id>.grasps.csv / .trials.csv / .json, and the tasks' lock files.
+TASK_PATTERNS = ("*.grasps.csv", "*.trials.csv", "*.json", "*.lock")
+# The atomic writer's temporary file: "." + target name + mkstemp's 8 characters + suffix
+# (harness.core.io.atomic_path); a run killed mid-write leaves one.
+_TEMP = re.compile(r"^\.(?P<target>.+)\.[a-z0-9_]{8}\.tmp(\.png)?$")
+# The common-grasp search's folder (harness.experiment.common_grasp_section.COMMON_DIR).
 COMMON_DIR = "common"
-COMMON_PATTERNS = (".*.tmp",)
 MAX_LISTED = 5  # files named in a message; the count says how many more
 
 
@@ -119,8 +124,10 @@ def verify_files(files: dict[str, str | Path], digests: object) -> str:
 # ---------------------------------------------------------------------------------------
 # ownership
 # ---------------------------------------------------------------------------------------
-# The merged tables whose digests sweep.json records (harness.experiment.merge writes them).
+# The merged tables whose digests sweep.json records (harness.experiment.merge writes them),
+# and the report's files (a user's edit of report.md is kept aside, not overwritten).
 SEALED_TABLES = ("grasps.csv", "trials.csv", "summary.csv", "timings.csv", "task_errors.csv")
+REPORTS = ("report.md",)
 
 
 def read_record(out_dir: Path) -> dict | None:
@@ -143,13 +150,63 @@ def write_record(out_dir: Path, identity: str, state: str, files: list[str] | No
 
 
 def seal_folder(out_dir: Path, identity: str) -> None:
-    """Record every file now in ``out_dir`` as this sweep's, and the digests of its merged
-    tables (call again after the report)."""
+    """Record the sweep as done: the files it wrote (the record's, and those this process
+    wrote since the folder was locked) and the digests of its merged tables and report
+    (call again after the report)."""
     out_dir = Path(out_dir)
     tables = {t: file_digest(out_dir / t) for t in SEALED_TABLES if (out_dir / t).is_file()}
-    write_record(out_dir, identity, "done",
-                 [f for f in folder_files(out_dir) if not f.startswith(TASKS_DIR + "/")],
-                 extra={"tables": tables})
+    write_record(out_dir, identity, "done", own_files(out_dir),
+                 extra={"tables": tables | _report_digests(out_dir)})
+
+
+def _report_digests(out_dir: Path) -> dict[str, dict]:
+    """The report files' digests: of the ones this process wrote, else as recorded (a
+    report.md the user edited keeps the digest of the one the sweep wrote, so the next
+    report can tell)."""
+    old = (read_record(out_dir) or {}).get("tables") or {}
+    mine = set(journaled(out_dir) or ())
+    return {t: file_digest(out_dir / t) if t in mine else old[t] for t in REPORTS
+            if (out_dir / t).is_file() and (t in mine or t in old)}
+
+
+def own_files(out_dir: Path) -> list[str]:
+    """The files of ``out_dir`` that its sweep wrote, task files aside: those its record
+    lists and those this process wrote since it locked the folder (without a lock, the
+    sweep's fixed names) that still exist."""
+    out_dir = Path(out_dir)
+    record = read_record(out_dir) or {}
+    written = journaled(out_dir)
+    if written is None:
+        written = [f for f in SWEEP_FILES if (out_dir / f).is_file()]
+    return sorted(f for f in {*record.get("files", ()), *written}
+                  if f != LOCK and not f.startswith(TASKS_DIR + "/")
+                  and (out_dir / f).is_file())
+
+
+def record_report(out_dir: Path) -> None:
+    """A report written into a finished sweep's folder (``harness report``): its files and
+    digests join the record, the state stays as it was."""
+    out_dir = Path(out_dir)
+    record = read_record(out_dir)
+    if record is None:
+        return
+    extra = {k: v for k, v in record.items() if k not in ("format", "config", "state",
+                                                          "files")}
+    extra["tables"] = dict(record.get("tables") or {}) | _report_digests(out_dir)
+    write_record(out_dir, str(record.get("config")), str(record.get("state")),
+                 own_files(out_dir), extra=extra)
+
+
+def keep_edited(out_dir: Path, name: str) -> Path | None:
+    """Before ``name`` is written again: when the user edited it (its digest is not the one
+    the record holds), move it to ``<name>.orig`` (``.orig.1``, ... if taken) and return
+    that path; None when it is the sweep's own, absent, or the record has no digest."""
+    p = Path(out_dir) / name
+    want = ((read_record(out_dir) or {}).get("tables") or {}).get(name)
+    if not p.is_file() or not isinstance(want, dict) or \
+            file_digest(p)["sha256"] == want.get("sha256"):
+        return None
+    return keep_as_orig(p)
 
 
 def folder_files(out_dir: Path) -> list[str]:
@@ -161,15 +218,17 @@ def folder_files(out_dir: Path) -> list[str]:
 
 def _is_sweep_file(rel: str, record: dict | None) -> bool:
     parts = Path(rel).parts
-    if record is not None and rel in set(record.get("files", ())):
+    listed = set(record.get("files", ())) if record is not None else set()
+    if rel in listed:
         return True
+    temp = _TEMP.match(parts[-1])
     if len(parts) == 1:
-        return rel in SWEEP_FILES or (record is not None and any(
-            fnmatch.fnmatch(rel, pat) for pat in SWEEP_PATTERNS))
+        return rel in SWEEP_FILES or (record is not None and temp is not None)
     if len(parts) == 2 and parts[0] == TASKS_DIR:
-        return any(fnmatch.fnmatch(parts[1], pat) for pat in TASK_PATTERNS)
+        return temp is not None or any(fnmatch.fnmatch(parts[1], pat)
+                                       for pat in TASK_PATTERNS)
     if len(parts) == 2 and parts[0] == COMMON_DIR and record is not None:
-        return any(fnmatch.fnmatch(parts[1], pat) for pat in COMMON_PATTERNS)
+        return temp is not None
     return False
 
 
@@ -177,6 +236,44 @@ def _listing(out_dir: Path, rels: list[str]) -> str:
     shown = ", ".join(rels[:MAX_LISTED])
     more = len(rels) - MAX_LISTED
     return shown + (f" and {more} more" if more > 0 else "")
+
+
+# Folders of the repository (beside the package) that results may never be written into.
+SOURCE_DIRS = ("harness", "tests", "models", "docs", "experiments", "benchmarks")
+# The system's own folders: results written there (as root) would mix with the OS's files,
+# and /proc, /sys, /dev are not files at all.
+SYSTEM_DIRS = ("/bin", "/boot", "/dev", "/etc", "/lib", "/lib32", "/lib64", "/libx32",
+               "/proc", "/run", "/sbin", "/sys", "/usr", "/var/lib", "/var/run")
+
+
+def check_output_location(out_dir: str | Path) -> None:
+    """Refuse a results folder that is empty text, the file system's root, a system folder
+    or under one, or inside the harness's own source (the installed package, or the source
+    folders of the repository that holds it)."""
+    import harness
+    if not str(out_dir).strip():
+        raise OutputFolderError("--output '': empty; give a folder for the results (e.g. "
+                                "results/<name>)")
+    given = Path(out_dir).expanduser()
+    target = Path(os.path.abspath(given))  # not resolve(): /proc/self/cwd would leak
+    if target == Path(target.anchor):
+        raise OutputFolderError(f"--output {out_dir}: the file system's root; give a folder "
+                                "of its own for the results (e.g. results/<name>)")
+    real = Path(os.path.realpath(target))
+    for sysdir in map(Path, SYSTEM_DIRS):
+        if any(t == sysdir or sysdir in t.parents for t in (target, real)):
+            raise OutputFolderError(f"--output {out_dir}: inside the system folder {sysdir}; "
+                                    "results go elsewhere (e.g. results/<name>)")
+    pkg = Path(harness.__file__).resolve().parent
+    repo = pkg.parent
+    places = [pkg]
+    if (repo / "pyproject.toml").is_file():  # a source checkout (editable install)
+        places += [repo / d for d in SOURCE_DIRS]
+    for place in places:
+        if real == place or place in real.parents:
+            raise OutputFolderError(
+                f"--output {out_dir}: inside the harness's source folder {place}; results "
+                "go elsewhere (e.g. results/<name> or a folder outside the repository)")
 
 
 def check_folder_path(out_dir: Path) -> None:
@@ -213,13 +310,18 @@ def plan_folder(out_dir: str | Path, identity: str, resume: bool = False,
                                     "(run without --resume)")
         return FolderPlan(out_dir, "new")
     record = read_record(out_dir)
-    # Without a record only the known names count as a sweep's (an older harness version).
-    foreign = [f for f in files if not _is_sweep_file(f, record)]
-    if foreign:
+    # Without a record only the known names count as a sweep's (an older harness version),
+    # and a folder holding anything else is not a results folder at all: refused. With one,
+    # the files it does not list are the user's: kept, never removed (and never written
+    # over: harness.core.io moves a file in the way aside, see folder_lock).
+    foreign = {f: None for f in files if not _is_sweep_file(f, record)}
+    if foreign and record is None:
         raise OutputFolderError(
             f"results folder {out_dir} holds {len(foreign)} file(s) no sweep wrote "
-            f"({_listing(out_dir, foreign)}); the harness never removes them: move them or "
-            "choose another --output")
+            f"({_listing(out_dir, list(foreign))}) and no sweep record; the harness never removes "
+            "them: move them or choose another --output")
+    kept = (f"keeping {len(foreign)} file(s) no sweep wrote: "
+            f"{_listing(out_dir, list(foreign))}",) if foreign else ()
     same = record is not None and record.get("config") == identity
     if resume:
         if not same:
@@ -230,16 +332,17 @@ def plan_folder(out_dir: str | Path, identity: str, resume: bool = False,
                 "with the config.toml stored there, use --overwrite to replace them, or "
                 "choose another --output")
         # Temporary files of a run killed mid-write are ours and incomplete: removed.
-        stale = tuple(out_dir / f for f in files if fnmatch.fnmatch(Path(f).name, ".*.tmp"))
-        return FolderPlan(out_dir, "resume", stale)
+        stale = tuple(out_dir / f for f in files
+                      if f not in foreign and _TEMP.match(Path(f).name))
+        return FolderPlan(out_dir, "resume", stale, kept)
     if not overwrite:
         whose = "this config's" if same else "another sweep's"
         raise OutputFolderError(
             f"results folder {out_dir} already holds {whose} results ({len(files)} files); "
             "use --resume to finish or verify them, --overwrite to replace them, or choose "
             "another --output")
-    remove = tuple(out_dir / f for f in files)
-    return FolderPlan(out_dir, "overwrite", remove)
+    remove = tuple(out_dir / f for f in files if f not in foreign)
+    return FolderPlan(out_dir, "overwrite", remove, kept)
 
 
 def remove_planned(plan: FolderPlan) -> None:
@@ -350,11 +453,16 @@ def folder_lock(out_dir: str | Path) -> Iterator[Path]:
         finally:
             _HELD[key][0] -= 1
         return
+    check_output_location(out_dir)  # before the lock file is created anywhere
     created = not out_dir.exists()
     path = _acquire(out_dir)
     _HELD[key] = [1, created]
     try:
-        yield path
+        # What this process writes there is the sweep's; a file it would write over that
+        # the sweep does not own (a user's roc.png) is moved aside first.
+        record = read_record(out_dir)
+        with journal(out_dir, owns=lambda rel: _is_sweep_file(rel, record)):
+            yield path
     finally:
         del _HELD[key]
         _release(path)

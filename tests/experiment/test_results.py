@@ -67,16 +67,19 @@ def test_own_folder_needs_resume_or_overwrite(tmp_path):
 
 def test_common_search_killed_mid_write_leaves_a_folder_that_resumes(tmp_path):
     """The atomic writer's temp file left in common/ by a killed run is the sweep's own
-    (resume and overwrite accept it); a stray file there is still foreign."""
+    (resume and overwrite accept it); a stray file there is still foreign: kept, never
+    removed, and named."""
     d = _sweep_folder(tmp_path / "R")
     (d / "common").mkdir()
-    (d / "common" / ".common.csv.abc123.tmp").write_text("partial")
+    (d / "common" / ".common.csv.abc12345.tmp").write_text("partial")
     assert plan_folder(d, "cfg-a", resume=True).mode == "resume"
     plan = plan_folder(d, "cfg-a", overwrite=True)
-    assert d / "common" / ".common.csv.abc123.tmp" in plan.remove
+    assert d / "common" / ".common.csv.abc12345.tmp" in plan.remove
     (d / "common" / "notes.txt").write_text("mine")
-    with pytest.raises(OutputFolderError, match="no sweep wrote.*notes.txt"):
-        plan_folder(d, "cfg-a", resume=True)
+    for kw in ({"resume": True}, {"overwrite": True}):
+        plan = plan_folder(d, "cfg-a", **kw)
+        assert d / "common" / "notes.txt" not in plan.remove
+        assert plan.notes == ("keeping 1 file(s) no sweep wrote: common/notes.txt",)
 
 
 def test_png_without_a_record_is_foreign(tmp_path):

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from harness.core.errors import HarnessError
-from harness.core.io import write_atomic, write_json_atomic
+from harness.core.errors import HarnessError, HarnessWarning
+from harness.core.io import note_written, write_atomic, write_json_atomic
 from harness.experiment.report.drawn import Drawn, mesh_stat
 from harness.experiment.report.execution import execution_section
 from harness.experiment.report.gravity import g_section
@@ -99,9 +99,28 @@ def write_report(out_dir: str | Path, progress=None) -> dict:
     (:mod:`~harness.experiment.report.folder`). A folder with a common-grasp output
     (``common/common.md``, the [common_grasp] section) gets it in the report; one with only
     that output (no grasp sweep) a report of it alone."""
-    from harness.experiment.report.folder import table_digests
+    import warnings
+
+    from harness.experiment.results import keep_edited
     say = progress or (lambda text: None)
     out_dir = Path(out_dir)
+    kept = keep_edited(out_dir, "report.md")
+    if kept is not None:
+        warnings.warn(f"{out_dir / 'report.md'} was edited after the sweep wrote it: kept as "
+                      f"{kept.name}, a new report.md is written", HarnessWarning, stacklevel=2)
+    with warnings.catch_warnings():
+        # An object named in a script DejaVu Sans lacks (a unicode file name) is drawn
+        # with boxes for those letters; matplotlib's warning per glyph and per figure
+        # says nothing the picture does not (inherited by the forked picture worker).
+        warnings.filterwarnings("ignore", message=r"Glyph \d+ .*missing from",
+                                category=UserWarning)
+        return _write_report_files(out_dir, say)
+
+
+def _write_report_files(out_dir: Path, say) -> dict:
+    """write_report once report.md is safe to replace: the tables read, the pictures
+    started in the background, then _write_report."""
+    from harness.experiment.report.folder import table_digests
     if not (out_dir / "grasps.csv").is_file() and (out_dir / COMMON_MD).is_file():
         return _write_common_only_report(out_dir)
     # (said once the tables loaded: a folder that has none fails with its one line)
@@ -165,6 +184,7 @@ def _write_report(out_dir: Path, say, digests, tables, cfg, g, pictures_job, dra
     new = pictures_job.result()
     for obj, file in new.items():
         drawn.add(file, picture_keys[obj])
+        note_written(out_dir / file)  # drawn by a worker process: the sweep's file too
     pictures = {o: kept_pictures.get(o) or new[o] for o in dict.fromkeys(
         g["object"].astype(str)) if o in kept_pictures or o in new} if len(g) else {}
     nums["pictures"] = pictures
