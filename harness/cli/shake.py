@@ -95,7 +95,11 @@ def configs_from_args(args):
         kw["shake"]["magnitudes"] = tuple(args.magnitudes)
     if args.gravity:
         kw["scene"]["gravity"] = True
-    return SceneConfig(hand=HandConfig(**kw["hand"]), **kw["scene"]), ShakeConfig(**kw["shake"])
+    scene, shake = SceneConfig(hand=HandConfig(**kw["hand"]), **kw["scene"]), \
+        ShakeConfig(**kw["shake"])
+    shake.check_scene(scene)  # before any grasp is read or simulated
+    shake.check_executions()
+    return scene, shake
 
 
 def run(args) -> int:

@@ -28,7 +28,8 @@ the closest valid key suggested), wrong types, out-of-range values (by the owner
 Determinism: a planner stopped by the clock is not repeatable, so a sweep needs the
 planner's deterministic budget ``planner.max_iterations`` (or a per-strategy entry in
 ``planner.iterations``); ``time_limit_s`` is then only a safety cap, and a task that hits
-it is flagged (``stopped_by = "time_limit"``).
+it is flagged (``stopped_by = "time_limit"``). Without ``time_limit_s`` in the TOML there is
+no wall-clock limit at all (not PlanConfig's 0.5 s): no default of a sweep reads a clock.
 
 ``harness.experiment.toml_io.to_toml(config)`` writes the resolved config (every default
 filled in); ``load_config`` reads it back to an equal config.
@@ -182,6 +183,11 @@ def config_from_dict(raw: dict[str, Any], base_dir: str | Path = ".") -> Experim
     for sec in SECTIONS:
         built[sec] = _build_section(sec, raw.get(sec, {}))
     st = stage_classes()
+    if "time_limit_s" not in raw.get("planner", {}):
+        # A sweep's grasps must not depend on the machine's load: without a time limit
+        # given, the deterministic budget alone stops the planner (no clock at all).
+        plan = built["planner"][st["PlanConfig"]]
+        built["planner"][st["PlanConfig"]] = plan.replace(time_limit_s=None)
     sim = built["simulation"]
     shake_kw = _kwargs(sim.get(st["ShakeConfig"])) | _kwargs(
         built["disturbances"].get(st["ShakeConfig"]))
@@ -197,12 +203,27 @@ def config_from_dict(raw: dict[str, Any], base_dir: str | Path = ".") -> Experim
         scene=sim[st["SceneConfig"]], shake=shake,
         coacd=built["decomposition"][st["CoacdParams"]], base_dir=str(base_dir),
         common_grasp=_build_common_grasp(raw))
+    _validate_across(cfg)
     _validate_objects(cfg.objects, Path(base_dir))
     if cfg.runs_sweep:
         _validate_tasks(cfg)
     if cfg.common_grasp is not None:
         _validate_common_grasp(cfg, Path(base_dir))
     return cfg
+
+
+def _validate_across(cfg: ExperimentConfig) -> None:
+    """Checks between fields of different stages (the protocol and the scene's hand,
+    gravity and the answers in g, executions and their noise): here, before any task, so
+    a contradiction is one error and not a failure of every task."""
+    try:
+        cfg.shake.check_scene(cfg.scene)
+        cfg.shake.check_executions()
+    except (HarnessError, ValueError) as exc:
+        raise translate_error(exc, {k: ("disturbances" if k in disturbance_fields()
+                                        else "simulation")
+                                    for k in ("grip_force_bounds", "g_multiples",
+                                              "executions")}) from None
 
 
 def _condim_from_contact_model(raw: dict[str, Any]) -> dict[str, Any]:

@@ -256,6 +256,18 @@ class ShakeConfig:
         """(position m, normal deg, mu, com m) of the noisy controller."""
         return (self.noise_position_m, self.noise_normal_deg, self.noise_mu, self.noise_com_m)
 
+    def check_executions(self) -> None:
+        """K > 1 executions need some execution noise: with every σ 0 they are K identical
+        runs of the same trials (the answer of one, at K times the cost), so a sweep or
+        `harness shake` given that is refused, naming the keys (the library allows it:
+        the σ = 0 executions are the plain trials bitwise, a tested invariant)."""
+        sigmas = ("execution_noise_position_m", "execution_noise_approach_deg",
+                  "execution_noise_pose_m", "execution_noise_pose_deg")
+        if self.executions > 1 and not any(getattr(self, n) for n in sigmas):
+            raise ConfigError(f"executions = {self.executions} with every execution-noise σ "
+                              f"0 ({', '.join(sigmas)}) runs {self.executions} identical "
+                              "executions; set a σ, or executions = 1")
+
     def check_scene(self, scene: SceneConfig) -> None:
         """Cross-checks between the protocol and the scene's hand (named fields)."""
         limit = scene.hand.finger_force_limit_ratio
