@@ -81,7 +81,9 @@ class PlanConfig:
                     "collision" with "facets" given explicitly is refused. Mass
                     properties (centre of mass, rho) stay the mesh's.
     time_limit_s:   wall-clock budget, s; with max_iterations it is only a safety cap
-                    (stats "stopped_by" = "time_limit" records that it fired).
+                    (stats "stopped_by" = "time_limit" records that it fired). None = no
+                    wall-clock limit (needs max_iterations: the budget is then
+                    deterministic alone; a sweep's default).
     max_iterations: deterministic budget: concurrent points / random candidates; None =
                     time limit only (Watcharawisetkul's protocol, not repeatable).
     max_grasps:     return at most this many grasps; None = all found.
@@ -110,7 +112,7 @@ class PlanConfig:
     samples: int = 800
     sample_method: str = "even"
     surface: str | None = None
-    time_limit_s: float = 0.5
+    time_limit_s: float | None = 0.5
     max_iterations: int | None = None
     max_grasps: int | None = None
     grasp_selection: str = "spread"
@@ -157,7 +159,9 @@ class PlanConfig:
             raise PlanConfigError(f"mu = {mu} is out of range; allowed (0, inf), finite "
                                   "(frictionless four-finger grasps cannot be force closure "
                                   "in 3D; mu = 0.176 is a 10 deg half-angle, 0.5 Borst's)")
-        if not (isinstance(self.time_limit_s, (int, float)) and math.isfinite(self.time_limit_s)
+        if self.time_limit_s is not None and not (
+                isinstance(self.time_limit_s, (int, float)) and not isinstance(
+                    self.time_limit_s, bool) and math.isfinite(self.time_limit_s)
                 and self.time_limit_s > 0):
             raise PlanConfigError(f"time_limit_s = {self.time_limit_s} is out of range; "
                                   "allowed (0, inf) seconds (Watcharawisetkul: 0.5)")

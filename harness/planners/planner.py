@@ -21,6 +21,7 @@ run first, which ``stopped_by == "time_limit"`` records.
 
 from __future__ import annotations
 
+import math
 import time
 from abc import ABC, abstractmethod
 from collections.abc import Callable
@@ -269,7 +270,10 @@ class Planner(ABC):
         self._prepared = self.prepare(obj, samples)
         prepare_s = time.perf_counter() - tp
         t0 = time.perf_counter()
-        deadline = t0 + float(cfg.time_limit_s)
+        if cfg.time_limit_s is None and cfg.max_iterations is None:
+            raise PlannerError("no planning budget: time_limit_s and max_iterations are both "
+                               "unset; give max_iterations (deterministic) or time_limit_s")
+        deadline = t0 + (math.inf if cfg.time_limit_s is None else float(cfg.time_limit_s))
         # The reservoir draws from a child stream (Generator.spawn leaves the parent's
         # stream untouched), so keeping N grasps never changes which points are sampled.
         spread = (cfg.max_grasps is not None and cfg.grasp_selection == "spread"
