@@ -61,6 +61,26 @@ def run(args) -> int:
     return execute(load_config(args.config, config_overrides(args)), args, prog="run")
 
 
+def results_folder(cfg, args):
+    """The results folder of a run: ``--output`` (``--out``), else the config's; an empty
+    ``--output ''`` is refused, not read as "not given"."""
+    from pathlib import Path
+
+    from harness.experiment.results import check_output_location
+    if args.output is None:
+        return cfg.results_dir
+    check_output_location(args.output)
+    return Path(args.output).expanduser()
+
+
+def preflight(cfg, args) -> None:
+    """The run's checks that need no computation (options, scheduler, results folder),
+    for a command that computes before the sweep starts (``harness evaluate``)."""
+    from harness.experiment.sweep import preflight as check
+    check(cfg, results_folder(cfg, args), workers=args.workers, executor=args.executor,
+          scheduler=args.scheduler, resume=args.resume, overwrite=args.overwrite)
+
+
 def execute(cfg, args, prog: str = "run", report_stage: str = "") -> int:
     """Run ``cfg``'s sweep (and [common_grasp] section), then the report; print the result lines.
 
@@ -68,13 +88,12 @@ def execute(cfg, args, prog: str = "run", report_stage: str = "") -> int:
     prefixes the report's progress lines (``"[4/4] "`` in `harness evaluate`).
     """
     import time
-    from pathlib import Path
 
     from harness.experiment.results import folder_lock, seal_folder
     from harness.experiment.sweep import run_sweep
     command = ["harness", *sys.argv[1:]]
     res = None
-    out_dir = Path(args.output).expanduser() if args.output else cfg.results_dir
+    out_dir = results_folder(cfg, args)
 
     def say(s: str) -> None:
         if not args.quiet:

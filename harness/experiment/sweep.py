@@ -77,8 +77,6 @@ from harness.experiment.toml_io import to_toml
 # A sweep of more tasks needs --yes: past this size the parent's bookkeeping alone takes
 # gigabytes and the run days (docs/formats.md, "Sweep size").
 TASK_LIMIT = 100_000
-# Folders of the repository (beside the package) that results may never be written into.
-SOURCE_DIRS = ("harness", "tests", "models", "docs", "experiments", "benchmarks")
 
 
 @dataclass(frozen=True)
@@ -138,6 +136,25 @@ def run_sweep(cfg: ExperimentConfig, *, out_dir: str | Path | None = None,
     was kept), with ``sweep.json`` in state ``"interrupted"``.
     """
     out_dir = Path(out_dir).expanduser() if out_dir is not None else cfg.results_dir
+    executor, workers, scheduler = run_options(cfg, workers, executor, scheduler)
+    n_tasks = count_tasks(cfg)
+    if n_tasks > task_limit and not yes:
+        raise ConfigError(f"the sweep has {n_tasks} tasks (> {task_limit}: objects x "
+                          "strategies x mu x repetitions); pass --yes to run them all, or "
+                          "shrink the config")
+    with folder_lock(out_dir), stop_on_signals():
+        return _run_locked(cfg, out_dir, runner, executor=executor, workers=workers,
+                           scheduler=scheduler, resume=resume, overwrite=overwrite,
+                           progress=progress, command=command)
+
+
+def run_options(cfg: ExperimentConfig, workers: int | None, executor: str | None,
+                scheduler: str | None) -> tuple[str, int, str | None]:
+    """(executor, workers, scheduler) of a run: the arguments, else the config's; checked
+    (a worker count below 0, an unknown executor) before anything starts."""
+    if workers is not None and workers < 0:
+        raise ConfigError(f"--workers {workers}: out of range; allowed: 0 (one per core) or "
+                          "an integer >= 1")
     executor = executor or ("dask" if scheduler else cfg.sweep.executor)
     scheduler = scheduler if scheduler is not None else cfg.sweep.scheduler
     workers = workers or cfg.sweep.workers or default_workers()
@@ -146,16 +163,64 @@ def run_sweep(cfg: ExperimentConfig, *, out_dir: str | Path | None = None,
                           "or an integer >= 1")
     if executor not in ("local", "dask"):
         raise ConfigError(f"executor {executor!r} unknown; allowed: local | dask")
-    n_tasks = count_tasks(cfg)
-    if n_tasks > task_limit and not yes:
-        raise ConfigError(f"the sweep has {n_tasks} tasks (> {task_limit}: objects x "
-                          "strategies x mu x repetitions); pass --yes to run them all, or "
-                          "shrink the config")
+    return executor, workers, scheduler
+
+
+def preflight(cfg: ExperimentConfig, out_dir: str | Path, *, workers: int | None = None,
+              executor: str | None = None, scheduler: str | None = None,
+              resume: bool = False, overwrite: bool = False) -> None:
+    """Every check of a run that needs no computation, for a caller with work to do before
+    the sweep (``harness evaluate`` decomposes first): the run options, the scheduler's
+    address (reachable), the results folder (location, writable, another live sweep in
+    it, ``--resume`` / ``--overwrite`` against what it holds). Inspects only.
+    ``run_sweep`` checks all of it again (the folder under its lock)."""
+    import os
+
+    from harness.experiment.results import (
+        FolderBusyError,
+        busy_message,
+        check_folder_path,
+        check_output_location,
+        lock_owner,
+    )
+    executor, _, scheduler = run_options(cfg, workers, executor, scheduler)
+    if executor == "dask" and scheduler:
+        check_scheduler_address(scheduler)
+    out_dir = Path(out_dir).expanduser()
     check_output_location(out_dir)
-    with folder_lock(out_dir), stop_on_signals():
-        return _run_locked(cfg, out_dir, runner, executor=executor, workers=workers,
-                           scheduler=scheduler, resume=resume, overwrite=overwrite,
-                           progress=progress, command=command)
+    check_folder_path(out_dir)
+    anc = next(a for a in (out_dir, *out_dir.parents) if a.exists())
+    if not os.access(anc, os.W_OK | os.X_OK):
+        raise OutputFolderError(f"--output {out_dir}: folder {anc} is not writable; choose a "
+                                "writable folder")
+    owner = lock_owner(out_dir)
+    if owner is not None:
+        raise FolderBusyError(busy_message(out_dir, owner))
+    plan_folder(out_dir, cfg.identity(), resume=resume, overwrite=overwrite)
+
+
+def check_scheduler_address(address: str) -> None:
+    """A ``tcp://host:port`` scheduler must accept a connection (one TCP connect, no Dask
+    client: a failed Client leaves distributed's event loop unusable); another scheme is
+    only parsed here, the Client checks it when the sweep starts."""
+    import socket
+    from urllib.parse import urlsplit
+    fix = "give the address of a running one, e.g. tcp://host:8786"
+    parts = urlsplit(address if "://" in address else f"tcp://{address}")
+    if parts.scheme != "tcp":
+        return
+    try:
+        host, port = parts.hostname, parts.port
+    except ValueError:
+        host = port = None
+    if not host or port is None:
+        raise ConfigError(f"--scheduler {address!r}: not a host:port address; {fix}")
+    try:
+        with socket.create_connection((host, port), timeout=5.0):
+            pass
+    except OSError as exc:
+        raise ConfigError(f"--scheduler {address!r}: cannot connect to a Dask scheduler "
+                          f"({exc.strerror or type(exc).__name__}); {fix}") from None
 
 
 def _run_locked(cfg: ExperimentConfig, out_dir: Path, runner: TaskRunner, *, executor: str,
@@ -240,6 +305,8 @@ def _claim_folder(plan: FolderPlan, ident: str, resume: bool) -> list[str]:
     out_dir = plan.out_dir
     if plan.mode == "overwrite" and plan.remove:
         print(f"harness run: {plan.describe_removal()}", file=sys.stderr, flush=True)
+    for note in plan.notes:
+        print(f"harness run: {note}", file=sys.stderr, flush=True)
     previous = (read_record(out_dir) or {}).get("files", []) if resume else []
     remove_planned(plan)  # overwrite: the previous sweep's files; resume: stale temp files
     (out_dir / TASKS_DIR).mkdir(parents=True, exist_ok=True)
@@ -292,20 +359,3 @@ def _interrupted_line(cfg, out_dir: Path, tasks: list[Task], ident: str,
     again = "run the same command" if resume else "run the same command with --resume"
     return (f"interrupted ({name}): {kept} of {len(tasks)} tasks finished and kept in "
             f"{out_dir}; {again} to continue")
-
-
-def check_output_location(out_dir: str | Path) -> None:
-    """Results never land inside the installed package's source, nor in the source folders
-    of the repository that holds it (a test or experiment pointing ``output`` at them)."""
-    import harness
-    target = Path(out_dir).expanduser().resolve()
-    pkg = Path(harness.__file__).resolve().parent
-    repo = pkg.parent
-    places = [pkg]
-    if (repo / "pyproject.toml").is_file():  # a source checkout (editable install)
-        places += [repo / d for d in SOURCE_DIRS]
-    for place in places:
-        if target == place or place in target.parents:
-            raise OutputFolderError(
-                f"--output {out_dir}: inside the harness's source folder {place}; results "
-                "go elsewhere (e.g. results/<name> or a folder outside the repository)")
