@@ -37,7 +37,9 @@ BODY_GAP_REL = 1e-3
 MIN_THICKNESS_REL = 1e-4
 # Hand-held sizes: outside them a mesh is loaded with a warning naming --scale (the
 # shipped models lie well inside; a robot description's mesh may be in other units
-# because its URDF scales it).
+# because its URDF scales it). `harness evaluate` guesses a file's unit from the same
+# range (harness.experiment.evaluate.SCALE_RULES), so a guess never earns this warning
+# when some unit avoids it.
 HAND_SIZE_M = (0.01, 0.5)
 # Ordered component pairs with overlapping boxes tested for interpenetration at load: each
 # is a winding-number test on a vertex subsample, and the warning is qualitative, so the
@@ -97,18 +99,25 @@ def _read_mesh(path: Path):
             _warnings.simplefilter("ignore", RuntimeWarning)
             loaded = trimesh.load(str(path), force="mesh", process=False)
     except (ModuleNotFoundError, UnicodeDecodeError):
-        # trimesh falls back to charset detection when a text format is not UTF-8 text.
-        raise MeshFormatError(f"cannot read mesh file {path}: its bytes are not a valid "
-                              f"{path.suffix.lstrip('.').upper() or 'mesh'} file (binary "
-                              "garbage or another format); export it again as OBJ, STL or "
+        # trimesh falls back to charset detection (an optional package: "No module named
+        # 'charset_normalizer'") when a text format is not UTF-8 text: not a mesh at all.
+        raise MeshFormatError(f"cannot read mesh file {path}, it is not a readable mesh: "
+                              f"{_looks_like(path)}; export the mesh again as OBJ, STL or "
                               "PLY") from None
     except Exception as exc:
-        raise MeshFormatError(f"cannot read mesh file {path}: {type(exc).__name__}: "
-                              f"{str(exc).splitlines()[0] if str(exc) else 'unreadable'}; "
-                              "use a triangle mesh in OBJ, STL or PLY format") from None
+        what = _looks_like(path, default="")
+        raise MeshFormatError(f"cannot read mesh file {path}: "
+                              + (f"{what}; " if what else f"{type(exc).__name__}: "
+                                 f"{str(exc).splitlines()[0] if str(exc) else 'unreadable'}; ")
+                              + "use a triangle mesh in OBJ, STL or PLY format") from None
     if not isinstance(loaded, trimesh.Trimesh):
         raise MeshFormatError(f"{path} holds no triangle mesh (got {type(loaded).__name__}); "
                               "use a triangle mesh in OBJ, STL or PLY format")
+    if len(loaded.vertices) == 0 and _looks_like(path, default=""):
+        # A text reader finds nothing in a web page or an image: say what it is.
+        raise MeshFormatError(f"cannot read mesh file {path}, it is not a readable mesh: "
+                              f"{_looks_like(path)}; export the mesh again as OBJ, STL or "
+                              "PLY")
     if len(loaded.faces) == 0:
         # force="mesh" drops a point cloud's points: say what the file holds.
         try:
@@ -125,6 +134,45 @@ def _read_mesh(path: Path):
     except Exception as exc:  # faces pointing past the vertex list
         raise MeshFormatError(f"mesh file {path} has invalid faces ({exc}); export it again "
                               "as OBJ, STL or PLY") from None
+
+
+# Leading bytes of files a mesh is mistaken for (a renamed download, an attachment):
+# what the refusal says the file looks like.
+_MAGIC = ((b"\x89PNG\r\n\x1a\n", "a PNG image"), (b"\xff\xd8\xff", "a JPEG image"),
+          (b"GIF8", "a GIF image"), (b"%PDF", "a PDF document"),
+          (b"PK\x03\x04", "a ZIP archive (unpack it first)"),
+          (b"\x1f\x8b", "a gzip archive (unpack it first)"),
+          (b"glTF", "a binary glTF file (name it .glb)"))
+
+
+def _looks_like(path: Path, default: str | None = None) -> str:
+    """What an unreadable mesh file looks like, from its first bytes, for the refusal;
+    ``default`` (else: not a valid file of its suffix's format) when nothing matches."""
+    suffix = path.suffix.lstrip(".").upper() or "mesh"
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(16)
+    except OSError:
+        head = b""
+    for magic, what in _MAGIC:
+        if head.startswith(magic):
+            return f"it looks like {what} (whatever its .{suffix.lower()} name says)"
+    if head.lstrip().startswith(b"<"):
+        return "it looks like an HTML or XML page (a web page saved instead of the file?)"
+    return default if default is not None else (
+        f"its bytes are not a valid {suffix} file (binary garbage or another format)")
+
+
+def read_extent(path: str | Path) -> float:
+    """Largest extent of mesh file ``path`` in the file's own units (no scale, no repair),
+    for the unit guess of `harness evaluate`. The file is read and refused as
+    :func:`load_object` refuses it (unreadable, empty, NaN/inf vertices, no faces), so
+    the message names the file and what is wrong with it.
+    """
+    path = Path(path).expanduser()
+    mesh = _read_mesh(path)
+    _check_surface(path.stem, mesh)
+    return float(np.max(mesh.extents))
 
 
 def _check_finite(v: np.ndarray, what: str) -> None:
@@ -157,10 +205,14 @@ def _validated(name: str, mesh, scale: float, density: float, source: str,
     if scale != 1.0:
         mesh.apply_scale(scale)
     ext = mesh.extents
-    if np.max(ext) > MAX_EXTENT_M:
+    if np.max(ext) > MAX_EXTENT_M and scale == 1.0:
         raise MeshError(f"mesh {name!r} is {np.max(ext):.4g} m across (> {MAX_EXTENT_M} m): "
                         f"it is almost surely in millimetres; use scale=0.001 for millimetres "
                         f"(--scale 0.001 on the command line)")
+    if np.max(ext) > MAX_EXTENT_M:  # already scaled: millimetres would not be the fix
+        raise MeshError(f"mesh {name!r} is {np.max(ext):.4g} m across at scale {scale:g} "
+                        f"(> {MAX_EXTENT_M} m), far beyond a hand-held object; check the "
+                        "file's units and give their factor to metres as scale (--scale)")
     flat = FlatMeshError(f"mesh {name!r} has zero volume (flat or degenerate: extents "
                          f"{np.round(ext, 6).tolist()} m); a grasp needs a solid object")
     warnings: list[str] = []
@@ -214,8 +266,16 @@ def _repair(name: str, mesh, flat: FlatMeshError, warnings: list[str]):
     mesh.remove_unreferenced_vertices()
     if len(mesh.faces) < 4:
         raise flat
+    before = np.array(mesh.faces, copy=True)
     trimesh.repair.fix_winding(mesh)
     trimesh.repair.fix_inversion(mesh)
+    # Both flip faces in place (same rows): a changed row is a face turned around.
+    flipped = int(np.count_nonzero(np.any(np.asarray(mesh.faces) != before, axis=1)))
+    if flipped == len(before):
+        warnings.append(_inverted(name, flipped))
+    elif flipped:
+        warnings.append(f"mesh {name!r} had inconsistent winding: {flipped} of "
+                        f"{len(before)} faces turned to match their neighbours")
     n_faces = len(mesh.faces)
     trimesh.repair.fill_holes(mesh)
     if len(mesh.faces) > n_faces:
@@ -253,6 +313,11 @@ def _mass_mesh(name: str, mesh, closed, flat: FlatMeshError, warnings: list[str]
         trimesh.repair.fix_winding(closed)
         if closed.volume < 0:
             closed.invert()
+            # The surface is the closed copy less its zero-area faces, so it was wound
+            # inward too: samples and contact normals come from it, not from the copy.
+            if mesh.volume < 0:
+                mesh.invert()
+                warnings.append(_inverted(name, len(mesh.faces)))
         mass_mesh = closed
     elif not mesh.is_watertight:
         try:
@@ -261,9 +326,15 @@ def _mass_mesh(name: str, mesh, closed, flat: FlatMeshError, warnings: list[str]
             raise flat from None
         warnings.append(f"mesh {name!r} is not watertight after repair: mass properties "
                         "come from its convex hull")
-    elif mesh.volume < 0:
+    elif mesh.volume < 0:  # closed only by the filled holes, so fix_inversion skipped it
         mesh.invert()
+        warnings.append(_inverted(name, len(mesh.faces)))
     return mass_mesh, hull_mass
+
+
+def _inverted(name: str, n_faces: int) -> str:
+    return (f"mesh {name!r} had inverted normals (every face wound inward): all {n_faces} "
+            "faces turned outward (fix the winding in the file to silence this)")
 
 
 def _check_solid(name: str, mass_mesh, ext: np.ndarray, flat: FlatMeshError) -> float:
