@@ -25,7 +25,10 @@ def register(sub) -> None:
                    help="mesh files (OBJ, STL, PLY, ...) or built-in / model names")
     p.add_argument("--scale", type=float, default=None,
                    help="mesh units -> metres (default: guessed from the size and printed: "
-                        "largest extent <= 2 metres, < 10 centimetres, else millimetres)")
+                        "the unit that makes the object hand-sized, 1-50 cm, the one nearer "
+                        "10 cm of two: largest extent 0.01-0.5 metres, 1-31.6 centimetres, "
+                        "31.6-500 millimetres, with a warning where two units fit (10-50) "
+                        "or none does)")
     p.add_argument("--density", type=float, default=d.density, help="kg/m^3 (default %(default)g)")
     p.add_argument("--mu", type=float, nargs="+", default=list(d.mu),
                    help="friction coefficient(s), one sweep axis (default %(default)s)")

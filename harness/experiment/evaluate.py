@@ -8,10 +8,11 @@ touches), every metric the report compares, and the fixed-magnitude shake of the
 signed axes. The sweep itself is the ordinary one (resumable, deterministic), so
 ``harness run`` on the ``config.toml`` it writes gives the same tables.
 
-Units: mesh files rarely say theirs. ``guess_scale`` picks metres, centimetres or
-millimetres from the largest extent and the caller says which it picked, so a CAD part
-in millimetres is not simulated as a 100 m object (the loader still warns when the
-scaled object is not hand-sized).
+Units: mesh files rarely say theirs. ``guess_scale`` reads the largest extent in metres,
+centimetres and millimetres and picks the reading that makes a hand-held object (1-50
+cm; of two, the one nearer 10 cm), so a CAD part in millimetres is not simulated as a
+100 m object; the caller says which it picked, and warns, naming ``--scale``, when two
+units give hand-held sizes (10-50 units) or none does (SCALE_RULES has the boundaries).
 """
 
 from __future__ import annotations
@@ -25,11 +26,18 @@ from harness.core.errors import ConfigError
 # Strategies of the evaluate sweep: the three concurrent-point samplers, Random4SP, and
 # the unfiltered random control (which makes force closure itself a tested predictor).
 STRATEGIES = ("uniform", "near_cm", "medial_point", "random4sp", "random")
-# Largest extent (file units) -> the unit it is read in. A hand grasps objects of
-# roughly 2-50 cm: a file whose largest extent is <= 2 is in metres, 2-10 is read as
-# centimetres (2-10 cm objects), >= 10 as millimetres (the CAD default).
-SCALE_RULES = ((2.0, 1.0, "metres"), (10.0, 0.01, "centimetres"), (float("inf"), 0.001,
-                                                                     "millimetres"))
+# The units a mesh file may be in: (name, file units per metre). ``guess_scale`` reads
+# the largest extent in each; a reading is plausible when it is hand-held (the loader's
+# HAND_SIZE_M, 1-50 cm, inclusive: the range it warns outside of), and the guess is the
+# plausible reading nearest TYPICAL_SIZE_M on a log scale (a unit off by 10 x is as
+# wrong either way). 10 cm lies between the median largest extent of the 21 built-in
+# and shipped objects (12 cm) and the range's log-centre (7 cm); it splits centimetres
+# from millimetres at sqrt(1000) = 31.6 units. So: largest extent 0.01-0.5 -> metres,
+# 1-31.6 -> centimetres, 31.6-500 -> millimetres; 10-50 units are hand-sized in both
+# centimetres and millimetres, and the guess warns naming the other; outside every
+# range the nearest reading is taken, with a warning that the object is not hand-sized.
+SCALE_RULES = (("metres", 1), ("centimetres", 100), ("millimetres", 1000))
+TYPICAL_SIZE_M = 0.1
 
 
 @dataclass(frozen=True)
@@ -52,14 +60,43 @@ class EvaluateOptions:
     output: str = "results"
 
 
-def guess_scale(extent: float) -> tuple[float, str]:
-    """(scale to metres, unit name) for a mesh whose largest extent is ``extent`` units."""
-    if not extent > 0:
-        raise ConfigError(f"the mesh has no extent ({extent}); it cannot be scaled")
-    for upto, scale, unit in SCALE_RULES:
-        if extent <= upto:
-            return scale, unit
-    raise AssertionError("unreachable: the last rule has no upper bound")
+def guess_scale(extent: float, notes: list[str] | None = None) -> tuple[float, str]:
+    """(scale to metres, unit name) for a mesh whose largest extent is ``extent`` units.
+
+    The rule is SCALE_RULES' comment. When the choice is not clear-cut (two units make
+    the object hand-sized, or none does), what a user should know is appended to
+    ``notes``: both readings and the ``--scale`` that picks the other.
+    """
+    import math
+
+    from harness.geometry.loading import HAND_SIZE_M
+    if not (math.isfinite(extent) and extent > 0):
+        raise ConfigError(f"the mesh has no usable extent ({extent}); it cannot be scaled")
+    lo, hi = HAND_SIZE_M
+    # Division, not a product with 0.01: 10 / 1000 is exactly the literal 0.01, so the
+    # boundaries are where the comment says.
+    readings = [(unit, per_m, extent / per_m) for unit, per_m in SCALE_RULES]
+    plausible = [r for r in readings if lo <= r[2] <= hi]
+    unit, per_m, size = min(plausible or readings,
+                            key=lambda r: abs(math.log(r[2] / TYPICAL_SIZE_M)))
+    scale = 1.0 / per_m
+    if notes is not None and len(plausible) > 1:
+        others = [(u, p, s) for u, p, s in plausible if u != unit]
+        notes.append(f"largest extent {extent:.4g} units is hand-sized in {unit} "
+                     f"({size * 100:.3g} cm) and in "
+                     + " and in ".join(f"{u} ({s * 100:.3g} cm)" for u, _, s in others)
+                     + f"; read in {unit}, nearer a typical {TYPICAL_SIZE_M * 100:g} cm "
+                     "object: pass "
+                     + " or ".join(f"--scale {1.0 / p:g} if the file is in {u}"
+                                   for u, p, _ in others)
+                     + f" (--scale {scale:g} keeps {unit} without this warning)")
+    elif notes is not None and not plausible:
+        listing = ", ".join(f"{s:.4g} m in {u}" for u, _, s in readings)
+        notes.append(f"no unit makes it hand-sized ({lo * 100:g}-{hi * 100:g} cm): largest "
+                     f"extent {extent:.4g} units is {listing}; read in {unit}, the reading "
+                     f"nearest a typical {TYPICAL_SIZE_M * 100:g} cm object: pass --scale "
+                     "(the file's factor to metres) if that is wrong")
+    return scale, unit
 
 
 def raw_config(objects: list[str], scale: float, opts: EvaluateOptions) -> dict[str, Any]:
@@ -118,30 +155,36 @@ def scale_for(objects: list[str], scale: float | None, say) -> float:
     """The scale to use for all objects: the given one, or one guessed from the files.
 
     Every object of a sweep shares ``objects.scale``: a guess that differs between files
-    is refused with the fix (one unit per run, or --scale).
+    is refused with the fix (one unit per run, or --scale). A guess that is not
+    clear-cut (``guess_scale``'s notes) is a HarnessWarning naming the file.
     """
-    import trimesh
+    import warnings
 
+    from harness.core.errors import HarnessWarning
     from harness.experiment.sections import is_named_object
+    from harness.geometry.loading import read_extent
     files = [o for o in objects if not is_named_object(o)]
     if scale is not None or not files:
         return 1.0 if scale is None else float(scale)
     guesses = {}
     for f in files:
+        # The loader's reader: an unreadable file, NaN/inf vertices or no faces are
+        # refused here, with the file named, as `harness objects FILE` would refuse them.
+        extent = read_extent(f)
+        notes: list[str] = []
         try:
-            mesh = trimesh.load(f, force="mesh", process=False)
-            extent = float(max(mesh.extents))
-        except Exception as exc:  # noqa: BLE001 - the loader's own check names it below
-            raise ConfigError(f"{f}: cannot read the mesh ({type(exc).__name__}: {exc}); "
-                              "give a mesh file trimesh reads (OBJ, STL, PLY, GLB, OFF)"
-                              ) from None
-        guesses[f] = (extent, *guess_scale(extent))
-    picked = {s for _, s, _ in guesses.values()}
+            guesses[f] = (extent, *guess_scale(extent, notes), notes)
+        except ConfigError as exc:
+            raise ConfigError(f"{f}: {exc}") from None
+    picked = {s for _, s, _, _ in guesses.values()}
     if len(picked) > 1:
-        listing = ", ".join(f"{Path(f).name}: {u}" for f, (_, _, u) in guesses.items())
+        listing = ", ".join(f"{Path(f).name}: {u}" for f, (_, _, u, _) in guesses.items())
         raise ConfigError(f"the meshes look like different units ({listing}); evaluate "
                           "them separately or pass --scale")
-    extent, s, unit = next(iter(guesses.values()))
+    for f, (_, _, _, notes) in guesses.items():
+        for note in notes:  # a warning, so --quiet does not hide it
+            warnings.warn(f"{Path(f).name}: {note}", HarnessWarning, stacklevel=3)
+    extent, s, unit, _ = next(iter(guesses.values()))
     say(f"scale {s:g}: reading the mesh in {unit} (largest extent {extent:.4g} units = "
         f"{extent * s:.3g} m); pass --scale to override")
     return s
