@@ -8,8 +8,10 @@ never read half a file. A file is trusted only if it carries its own key, the me
 and volume, a SHA-256 of its arrays that matches, parts inside the mesh's bounding box and
 the checks of a computed result: the parts' volume ratio equals the recorded one and lies
 in ``VOLUME_RATIO_BAND`` unless that very ratio was warned about when it was computed (a
-hull must be the mesh's hull); anything else (truncated, garbage, a pickle, parts moved
-or scaled, another mesh's file) is recomputed and overwritten, with a
+hull must be the mesh's hull), and the parts sit on the mesh as CoACD's do (their box
+centred on the mesh's, every mesh vertex inside a part, to tolerances measured on genuine
+parts: ``CENTRE_TOL_REL``, ``COVER_TOL_REL``); anything else (truncated, garbage, a
+pickle, parts moved or scaled, another mesh's file) is recomputed and overwritten, with a
 DecompositionWarning when a file was there.
 
 Shipped parts: the real meshes in ``models/`` come with their default-parameter parts
@@ -55,6 +57,22 @@ VOLUME_RATIO_RTOL = 1e-9
 # the built-ins' parts are within 2 % in test_decomposition). A file whose parts lie
 # further out was moved or belongs to another mesh.
 BOUNDS_TOL_REL = 0.02
+# Where genuine parts sit relative to the mesh, so that parts moved under a recomputed
+# checksum fail (a checksum binds the file's arrays, mesh hash included, to each other,
+# never to the mesh: a forger recomputes it). Measured on 16 genuine decompositions
+# (docs/architecture.md, "Caches", 2026-12-24), as fractions of the largest extent:
+# * the parts' bounding box is centred on the mesh's: worst 3.4e-3 (tuna_fish_can); CoACD's
+#   remeshing inflates the parts evenly (<= 1.2e-4 off-centre at preprocess_resolution 20
+#   and 50), while a shift of every part moves the centre by the shift itself (1.5 mm is
+#   1.2e-2 of the mug);
+# * every mesh vertex lies inside the union of the parts: worst 8.2e-3 outside
+#   (tuna_fish_can, decimated for CoACD), so a part moved or dropped alone is caught.
+# The tolerances are about 1.8 x the worst genuine figure.
+CENTRE_TOL_REL = 6e-3
+COVER_TOL_REL = 1.5e-2
+# Mesh vertices tested for coverage (an evenly strided subset of a larger scan): the test
+# costs ~ vertices x the facets of the parts whose box holds each.
+MAX_COVER_POINTS = 50_000
 
 
 def coacd_version() -> str:
@@ -102,8 +120,9 @@ def _checker(obj, extra: tuple[str, ...] = ()) -> Callable[[dict[str, np.ndarray
     mesh's bounding box, and their volume ratio is the one recorded and either inside
     ``VOLUME_RATIO_BAND`` or the very ratio a warning recorded when it was computed (so a
     genuinely out-of-band result is not recomputed on every load); a hull ("convex",
-    "convex_hull") must be the mesh's hull. Parts scaled or swapped under a recomputed
-    checksum fail here, which a checksum alone cannot catch.
+    "convex_hull") must be the mesh's hull, other parts must sit on the mesh as CoACD's
+    do (:func:`_check_fit`). Parts scaled, moved or swapped under a recomputed checksum
+    fail here, which a checksum alone cannot catch.
     """
     box = np.asarray(obj.bounds, dtype=float)
     slack = BOUNDS_TOL_REL * float(np.max(box[1] - box[0]))
@@ -144,8 +163,46 @@ def _checker(obj, extra: tuple[str, ...] = ()) -> Callable[[dict[str, np.ndarray
         if not lo <= ratio <= hi and not warned:
             raise ValueError(f"parts' volume is {ratio:.3f} x the mesh volume, outside "
                              f"[{lo}, {hi}], and no warning of it was recorded")
+        _check_fit(obj, [(z[f"v{i}"], z[f"f{i}"]) for i in range(n)])
 
     return check
+
+
+def _check_fit(obj, parts) -> None:
+    """Refuse parts that do not sit on the mesh as CoACD's do (raises ValueError): their
+    bounding box off-centre by more than CENTRE_TOL_REL, or a mesh vertex further than
+    COVER_TOL_REL outside every part (both of the mesh's largest extent)."""
+    from scipy.spatial import ConvexHull
+    box = np.asarray(obj.bounds, dtype=float)
+    size = float(np.max(box[1] - box[0]))
+    allv = np.vstack([np.asarray(v, dtype=float) for v, _ in parts])
+    off = ((allv.min(axis=0) - box[0]) + (allv.max(axis=0) - box[1])) / 2
+    axis = int(np.argmax(np.abs(off)))
+    if abs(off[axis]) > CENTRE_TOL_REL * size:
+        raise ValueError(f"the parts are off-centre on the mesh by {off[axis] * 1000:+.3g} mm "
+                         f"along {'xyz'[axis]} (more than {CENTRE_TOL_REL:g} of its "
+                         f"{size * 1000:.4g} mm size): parts moved, or another mesh's")
+    pts = np.asarray(obj.vertices, dtype=float)
+    pts = pts[:: max(1, int(np.ceil(len(pts) / MAX_COVER_POINTS)))]
+    tol = COVER_TOL_REL * size
+    covered = np.zeros(len(pts), dtype=bool)
+    planes = []
+    for v, _ in parts:
+        v = np.asarray(v, dtype=float)
+        eq = ConvexHull(v).equations  # unit outward normals: n . p + d is a distance
+        planes.append(eq)
+        near = np.flatnonzero(~covered & np.all((pts >= v.min(axis=0) - tol)
+                                                & (pts <= v.max(axis=0) + tol), axis=1))
+        if len(near):
+            inside = (pts[near] @ eq[:, :3].T + eq[:, 3]).max(axis=1) <= tol
+            covered[near[inside]] = True
+    if not covered.all():
+        from harness.geometry.collision import union_signed_distance
+        gap = float(union_signed_distance(pts[~covered], planes)[0].max())
+        raise ValueError(f"{int((~covered).sum())} of {len(pts)} mesh vertices lie outside "
+                         f"every part, by up to {gap * 1000:.3g} mm (more than "
+                         f"{COVER_TOL_REL:g} of the {size * 1000:.4g} mm size): parts moved, "
+                         "shrunk or missing")
 
 
 def _from_arrays(z: dict[str, np.ndarray], params, key: str,
