@@ -40,8 +40,9 @@ def register(sub) -> None:
     p.add_argument("--repetitions", type=int, default=d.repetitions,
                    help="independent planner runs per object x strategy (default %(default)s)")
     p.add_argument("--seed", type=int, default=d.seed, help="sweep seed (default %(default)s)")
-    p.add_argument("--out", dest="output", default=None, metavar="DIR",
-                   help="results folder (default: results/<first mesh name>)")
+    p.add_argument("--out", "--output", dest="output", default=None, metavar="DIR",
+                   help="results folder (default: results/<first mesh name>; --output is "
+                        "the same flag)")
     add_run_options(p)
     p.set_defaults(handler=run)
 
@@ -49,19 +50,26 @@ def register(sub) -> None:
 def run(args) -> int:
     import time
 
-    from harness.cli.run import execute
+    from harness.cli.run import execute, preflight
+    from harness.core.errors import ConfigError
     from harness.experiment.evaluate import EvaluateOptions, evaluate_config
 
     def say(s: str) -> None:
         if not args.quiet:
             print(f"harness evaluate: {s}", file=sys.stderr, flush=True)
 
-    opts = EvaluateOptions(scale=args.scale, density=args.density, mu=tuple(args.mu),
-                           strategies=tuple(args.strategies), keep_grasps=args.grasps,
-                           repetitions=args.repetitions, seed=args.seed)
+    try:
+        opts = EvaluateOptions(scale=args.scale, density=args.density, mu=tuple(args.mu),
+                               strategies=tuple(args.strategies), keep_grasps=args.grasps,
+                               repetitions=args.repetitions, seed=args.seed)
+    except ConfigError as exc:  # the field's flag, not its name
+        raise ConfigError(str(exc).replace("keep_grasps =", "--grasps", 1)
+                          .replace("repetitions =", "--repetitions", 1)) from None
     # The stage's lines are held until the objects are valid: bad input is one line.
     held: list[str] = []
     cfg = evaluate_config(list(args.objects), opts, say=held.append)
+    # Everything that needs no decomposition is checked before CoACD runs (seconds).
+    preflight(cfg, args)
     say(f"[1/4] {len(cfg.objects.names)} object(s) checked")
     for line in held:
         say(line)

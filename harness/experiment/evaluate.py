@@ -40,6 +40,10 @@ SCALE_RULES = (("metres", 1), ("centimetres", 100), ("millimetres", 1000))
 TYPICAL_SIZE_M = 0.1
 
 
+# The most grasps `harness evaluate --grasps` shakes per task.
+MAX_GRASPS = 1000
+
+
 @dataclass(frozen=True)
 class EvaluateOptions:
     """What `harness evaluate` lets a user set; everything else takes the defaults below.
@@ -58,6 +62,14 @@ class EvaluateOptions:
     seed: int = 0
     name: str = ""
     output: str = "results"
+
+    def __post_init__(self) -> None:
+        from harness.core import validate
+        # --grasps N shakes N grasps per task (24 trials each, and every planned grasp is
+        # held in memory until N are drawn): the bound keeps one task within minutes and
+        # a few hundred MB (docs/formats.md, "Sweep size"); 0 is not "all".
+        validate.integer(self, "keep_grasps", 1, MAX_GRASPS, error=ConfigError)
+        validate.integer(self, "repetitions", 1, 1000, error=ConfigError)
 
 
 def guess_scale(extent: float, notes: list[str] | None = None) -> tuple[float, str]:
@@ -116,7 +128,6 @@ def raw_config(objects: list[str], scale: float, opts: EvaluateOptions) -> dict[
             "max_iterations": 8,
             "iterations": {s: 400 for s in ("random4sp", "random") if s in opts.strategies},
             "max_grasps": 20000, "keep_grasps": opts.keep_grasps,
-            "time_limit_s": 30.0,
         },
         "friction": {"mu": list(opts.mu)},
         "metrics": {"metrics": ["l1", "linf", "volume", "exact", "robust"]},

@@ -29,7 +29,7 @@ def l_prism_mm(path: Path) -> Path:
     return path
 
 
-@pytest.mark.parametrize(("extent", "scale"), [(0.06, 1.0), (1.9, 1.0), (6.0, 0.01),
+@pytest.mark.parametrize(("extent", "scale"), [(0.06, 1.0), (0.4, 1.0), (1.9, 0.01), (6.0, 0.01),
                                                 (60.0, 0.001), (1650.0, 0.001)])
 def test_scale_guess_reads_the_unit_from_the_size(extent, scale):
     assert guess_scale(extent)[0] == scale
