@@ -20,7 +20,8 @@ marker without checking its files. The rules here:
   a lock left by a dead process is taken over with a warning. The lock file is never
   listed, recorded or removed as a result file.
 * **Edits kept.** A report.md the user edited (its digest is not the recorded one) is
-  moved to ``report.md.orig`` before a new report is written (:func:`keep_edited`).
+  moved to ``report.md.orig`` before the folder is claimed again or a new report is
+  written (:func:`keep_edited`).
 * **Verified files.** A task's marker carries each file's row count and SHA-256
   (:func:`file_digest`); :func:`verify_files` re-checks them before a task is trusted on
   ``--resume`` or merged. :func:`seal_folder` records the merged tables' digests, so the
@@ -197,16 +198,21 @@ def record_report(out_dir: Path) -> None:
                  own_files(out_dir), extra=extra)
 
 
-def keep_edited(out_dir: Path, name: str) -> Path | None:
-    """Before ``name`` is written again: when the user edited it (its digest is not the one
-    the record holds), move it to ``<name>.orig`` (``.orig.1``, ... if taken) and return
-    that path; None when it is the sweep's own, absent, or the record has no digest."""
-    p = Path(out_dir) / name
-    want = ((read_record(out_dir) or {}).get("tables") or {}).get(name)
-    if not p.is_file() or not isinstance(want, dict) or \
-            file_digest(p)["sha256"] == want.get("sha256"):
-        return None
-    return keep_as_orig(p)
+def keep_edited(out_dir: Path) -> list[Path]:
+    """Before the report is written again or the folder overwritten: every report file the
+    user edited (its digest is not the one the record holds) is moved to ``<name>.orig``
+    (``.orig.1``, ... if taken), with a warning; returns the new paths."""
+    out_dir = Path(out_dir)
+    recorded = (read_record(out_dir) or {}).get("tables") or {}
+    kept = []
+    for name in REPORTS:
+        p, want = out_dir / name, recorded.get(name)
+        if p.is_file() and isinstance(want, dict) and \
+                file_digest(p)["sha256"] != want.get("sha256"):
+            kept.append(keep_as_orig(p))
+            warnings.warn(f"{p} was edited after the sweep wrote it: kept as "
+                          f"{kept[-1].name}", HarnessWarning, stacklevel=3)
+    return kept
 
 
 def folder_files(out_dir: Path) -> list[str]:
@@ -346,7 +352,9 @@ def plan_folder(out_dir: str | Path, identity: str, resume: bool = False,
 
 
 def remove_planned(plan: FolderPlan) -> None:
-    """Remove the previous sweep's files (``--overwrite``), after validation and start-up."""
+    """Remove the previous sweep's files (``--overwrite``; a resume's stale temp files),
+    after validation and start-up; a report the user edited is kept aside first."""
+    keep_edited(plan.out_dir)
     for p in plan.remove:
         try:
             p.unlink()

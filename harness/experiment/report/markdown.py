@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from harness.core.errors import HarnessError, HarnessWarning
+from harness.core.errors import HarnessError
 from harness.core.io import note_written, write_atomic, write_json_atomic
 from harness.experiment.report.drawn import Drawn, mesh_stat
 from harness.experiment.report.execution import execution_section
@@ -104,10 +104,7 @@ def write_report(out_dir: str | Path, progress=None) -> dict:
     from harness.experiment.results import keep_edited
     say = progress or (lambda text: None)
     out_dir = Path(out_dir)
-    kept = keep_edited(out_dir, "report.md")
-    if kept is not None:
-        warnings.warn(f"{out_dir / 'report.md'} was edited after the sweep wrote it: kept as "
-                      f"{kept.name}, a new report.md is written", HarnessWarning, stacklevel=2)
+    keep_edited(out_dir)
     with warnings.catch_warnings():
         # An object named in a script DejaVu Sans lacks (a unicode file name) is drawn
         # with boxes for those letters; matplotlib's warning per glyph and per figure
