@@ -9,13 +9,17 @@ worker runs :func:`harness.experiment.runner.record_task` with the sweep's task 
 Interruption: workers ignore SIGINT (a Ctrl-C reaches the whole process group, and each
 worker would print its own traceback and go on with its task); the parent, on SIGINT or
 SIGTERM (:func:`stop_on_signals`), stops them with :meth:`Executor.terminate`, which
-leaves no worker, nanny or helper process behind.
+leaves no worker, nanny or helper process behind. A parent that dies without cleaning up
+(SIGKILL, out of memory) takes its workers with it: a process-pool worker watches the
+sweep's main process (:func:`_watch_main`) and ends itself, writing no task file, once it
+is gone; a Dask LocalCluster worker's nanny pipe does the same (distributed's own).
 """
 
 from __future__ import annotations
 
 import contextlib
 import os
+import select
 import signal
 import sys
 import threading
@@ -45,17 +49,80 @@ def default_workers() -> int:
         return os.cpu_count() or 1
 
 
-def _init_worker() -> None:
+def _init_worker(main: tuple[int, str] | None = None) -> None:
     """Process-pool initializer: harness warnings outside a task are not printed raw by
     the worker either (a task's own are recorded in its marker, see record_task).
 
     SIGINT is ignored: Ctrl-C reaches every process of the terminal's process group, and
     a worker would print a KeyboardInterrupt traceback and go on with its task. The
     parent stops the workers (SIGTERM, whose default action ends them silently; see
-    Executor.terminate).
+    Executor.terminate). ``main`` (pid, start time) is the sweep's main process, watched
+    by :func:`_watch_main`.
     """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     warnings.filterwarnings("ignore", category=HarnessWarning)
+    if main is not None:
+        _watch_main(*main)
+
+
+def _process_identity(pid: int) -> str | None:
+    """``pid``'s start time (clock ticks since boot, /proc/PID/stat), which tells it apart
+    from a later process given the same pid; None when no live process has ``pid``
+    (a zombie has exited)."""
+    try:
+        with open(f"/proc/{pid}/stat", "rb") as fh:
+            fields = fh.read().rsplit(b")", 1)[1].split()
+    except (OSError, IndexError):
+        return None
+    if fields[0] in (b"Z", b"X"):
+        return None
+    return fields[19].decode()
+
+
+_MAIN: dict = {}  # the watched main process of a pool worker: pid, start, pidfd
+
+
+def _watch_main(pid: int, start: str) -> None:
+    """End this worker as soon as the sweep's main process ``pid`` (started at ``start``)
+    is gone, and make record_task check it before each task file it writes.
+
+    A killed main (SIGKILL, out of memory) cannot stop its workers, and a pool worker's
+    parent is the forkserver, which the workers themselves keep alive, so neither
+    parent-death signal nor the pool's own pipes end them: they went on running their
+    tasks and writing task files. A daemon thread waits on a pidfd of the main process
+    (readable when it exits; polling /proc where pidfds are missing) and ends the worker
+    at once with ``os._exit``, in the middle of its task: no marker is written, so the
+    task runs again on --resume.
+    """
+    from harness.experiment import runner
+    fd = None
+    with contextlib.suppress(AttributeError, OSError):  # pidfds: Linux >= 5.3
+        fd = os.pidfd_open(pid)
+    if _process_identity(pid) != start:  # died before the pidfd was opened (or reused)
+        os._exit(1)
+    _MAIN.update(pid=pid, start=start, fd=fd)
+    runner.before_task_file = _exit_if_main_gone
+
+    def watch() -> None:
+        if fd is not None:
+            select.select([fd], [], [])
+        else:
+            while _process_identity(pid) == start:
+                time.sleep(0.2)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="harness-main-watch", daemon=True).start()
+
+
+def _exit_if_main_gone() -> None:
+    """``os._exit`` when the watched main process has exited (a pool worker's check
+    before each task file; see _watch_main)."""
+    if not _MAIN:
+        return
+    fd = _MAIN["fd"]
+    if (select.select([fd], [], [], 0)[0] if fd is not None
+            else _process_identity(_MAIN["pid"]) != _MAIN["start"]):
+        os._exit(1)
 
 
 class Executor:
@@ -82,8 +149,10 @@ class Executor:
         import multiprocessing as mp
         from concurrent.futures import ProcessPoolExecutor
         method = "forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn"
+        main = (os.getpid(), _process_identity(os.getpid()))
         return ProcessPoolExecutor(max_workers=self.workers, mp_context=mp.get_context(method),
-                                   initializer=_init_worker)
+                                   initializer=_init_worker,
+                                   initargs=(main if main[1] is not None else None,))
 
     def _start_dask(self) -> None:
         import logging

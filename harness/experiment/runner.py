@@ -35,6 +35,7 @@ import os
 import time
 import traceback
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
@@ -47,6 +48,16 @@ from harness.experiment.results import TASKS_DIR, file_digest, verify_files
 from harness.experiment.tasks import Task
 
 TASK_FILES = ("grasps", "trials")
+
+
+def _no_check() -> None:
+    pass
+
+
+# Called before each task file is written. A process-pool worker sets it to a check that
+# ends the worker once the sweep's main process has died (harness.experiment.executors):
+# files written after that would be taken for a finished task by --resume.
+before_task_file: Callable[[], None] = _no_check
 
 
 @dataclass(frozen=True)
@@ -105,6 +116,7 @@ def record_task(runner: TaskRunner, cfg: ExperimentConfig, task: Task,
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", HarnessWarning)
             res = runner(cfg, task, lock_dir=out_dir / TASKS_DIR)
+        before_task_file()
         write_csv_atomic(res.grasps, paths["grasps"])
         write_csv_atomic(res.trials, paths["trials"])
         marker.update(res.info)
@@ -121,6 +133,7 @@ def record_task(runner: TaskRunner, cfg: ExperimentConfig, task: Task,
             warnings.showwarning(w.message, w.category, w.filename, w.lineno)
     marker["warnings"] = [{"category": c, "message": m} for c, m in sorted(seen)]
     marker["total_s"] = time.perf_counter() - t0
+    before_task_file()
     write_json_atomic(marker, paths["marker"])
     return marker
 
