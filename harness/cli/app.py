@@ -72,7 +72,8 @@ def main(argv: list[str] | None = None) -> int:
 
     default_show = warnings.showwarning
     warnings.showwarning = show
-    old_term = _raise_on_sigterm()
+    old_handlers, received = _interrupt_on_signals()
+    interrupted = False
     try:
         seed = getattr(args, "seed", None)
         if seed is not None and not 0 <= seed < 2**63:
@@ -86,20 +87,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"harness {args.command}: error: {text}", file=sys.stderr)
         return 2
     except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM (Interrupted)
-        from harness.core.errors import Interrupted
-        signum = exc.signum if isinstance(exc, Interrupted) else signal.SIGINT
-        for sig in (signal.SIGINT, signal.SIGTERM):  # the message is not interrupted
-            signal.signal(sig, signal.SIG_IGN)
-        text = getattr(exc, "message", "")
-        if not text:
-            name = signal.Signals(signum).name
-            hint = ("; finished tasks are kept: run the same command with --resume to "
-                    "continue" if args.command == "run" and not getattr(args, "resume", False)
-                    else "; finished tasks are kept: run it again to continue"
-                    if args.command == "run" else "")
-            text = f"interrupted ({name}){hint}"
-        _say(f"harness {args.command}: {text}")
-        return 128 + int(signum)
+        interrupted = True
+        return _interrupted(args, exc, received)
     except BrokenPipeError as exc:
         if exc.filename is not None:  # a file or socket of ours, not stdout
             return _os_error(args.command, exc)
@@ -114,22 +103,63 @@ def main(argv: list[str] | None = None) -> int:
         return _os_error(args.command, exc)
     finally:
         warnings.showwarning = default_show
-        if old_term is not None:
-            signal.signal(signal.SIGTERM, old_term)
+        # An interrupted command's process is exiting: a late signal must neither raise
+        # once main() has returned nor kill it at exit (Python resets its handlers to
+        # the default action then, and the exit status would be -2, not 130). Setting
+        # SIG_IGN first runs any signal still pending, through the swallowing handler.
+        for sig, old in old_handlers.items():
+            signal.signal(sig, signal.SIG_IGN if interrupted else old)
 
 
-def _raise_on_sigterm():
-    """SIGTERM (kill, docker stop) raises Interrupted like Ctrl-C raises KeyboardInterrupt,
-    so every command cleans up and says so in one line; returns the previous handler."""
+def _interrupted(args, exc: KeyboardInterrupt, received: list[int]) -> int:
+    """The one line of an interrupted command; 128 + the signal's number."""
     from harness.core.errors import Interrupted
+    signum = exc.signum if isinstance(exc, Interrupted) else signal.SIGINT
+    if not received:  # raised by other code: a signal from now on is swallowed too
+        received.append(signum)
+    text = getattr(exc, "message", "")
+    if not text:
+        name = signal.Signals(signum).name
+        hint = ("; finished tasks are kept: run the same command with --resume to "
+                "continue" if args.command == "run" and not getattr(args, "resume", False)
+                else "; finished tasks are kept: run it again to continue"
+                if args.command == "run" else "")
+        text = f"interrupted ({name}){hint}"
+    _say(f"harness {args.command}: {text}")
+    return 128 + int(signum)
+
+
+def _interrupt_on_signals() -> tuple[dict, list[int]]:
+    """SIGINT (Ctrl-C) and SIGTERM (kill, docker stop) raise Interrupted, so every command
+    cleans up and says so in one line; returns the previous handlers ({} off the main
+    thread, where Python cannot set them) and the latch: the signals received.
+
+    Only the first signal raises: a second one, while the first unwinds and cleans up, is
+    swallowed, since its exception would cut the cleanup short with a traceback. The
+    handler is kept installed rather than replaced by SIG_IGN: a signal that has arrived
+    but whose handler has not run yet finds SIG_IGN and Python prints "Signal N ignored
+    due to race condition" with a traceback. Two signals that arrive before the process
+    handles either run in signal-number order (SIGINT first). The latch
+    (``harness_received``) is shared with harness.experiment.executors.stop_on_signals,
+    which installs its own handler for a sweep.
+    """
+    from harness.core.errors import Interrupted
+    received: list[int] = []
 
     def handler(signum, frame):
+        if received:
+            return
+        received.append(signum)
         raise Interrupted(signum)
 
+    handler.harness_received = received
+    old = {}
     try:
-        return signal.signal(signal.SIGTERM, handler)
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            old[sig] = signal.signal(sig, handler)
     except ValueError:  # not the main thread (main() called from a thread)
-        return None
+        return {}, received
+    return old, received
 
 
 def _say(line: str) -> None:

@@ -217,7 +217,10 @@ class Executor:
         for _ in range(window):
             submit_next()
         while pending:
-            finished, _ = wait(pending, return_when=FIRST_COMPLETED)
+            # In slices, not one unbounded wait: a signal the kernel hands to one of the
+            # pool's threads (the second of two in a row) does not wake this one, and
+            # its handler would wait for the next task to finish.
+            finished, _ = wait(pending, timeout=0.25, return_when=FIRST_COMPLETED)
             broken = []
             for fut in finished:
                 t = pending.pop(fut)
@@ -395,19 +398,30 @@ def quiet_event_loop_logs() -> None:
 
 @contextlib.contextmanager
 def stop_on_signals():
-    """SIGINT and SIGTERM raise :class:`Interrupted` in the main thread (once: a second
-    signal while the sweep cleans up is ignored, so the cleanup finishes)."""
+    """SIGINT and SIGTERM raise :class:`Interrupted` in the main thread, once: a later one,
+    while the sweep cleans up, is swallowed, so the cleanup finishes.
+
+    The handler swallows rather than being replaced by SIG_IGN: a second signal that has
+    arrived but not yet been handled would find SIG_IGN, and Python reports it as
+    "Signal N ignored due to race condition" with a traceback. A handler installed by the
+    CLI (harness.cli.app) lends its latch (``harness_received``): a signal it or this one
+    received counts for both, and the handlers restored afterwards swallow as well.
+    """
     if threading.current_thread() is not threading.main_thread():
         yield
         return
     sigs = (signal.SIGINT, signal.SIGTERM)
+    outer = getattr(signal.getsignal(signal.SIGINT), "harness_received", None)
+    received: list[int] = outer if isinstance(outer, list) else []
 
     def handler(signum, frame):
-        for s in sigs:
-            signal.signal(s, signal.SIG_IGN)
+        if received:
+            return
+        received.append(signum)
         quiet_event_loop_logs()
         raise Interrupted(signum)
 
+    handler.harness_received = received
     old = {s: signal.signal(s, handler) for s in sigs}
     try:
         yield

@@ -269,7 +269,44 @@ def _run_coacd(vertices: np.ndarray, faces: np.ndarray, params: CoacdParams) -> 
                       np.ascontiguousarray(faces, dtype=np.int32))
     kwargs = asdict(params)
     kwargs.pop("max_input_faces")  # ours: applied before CoACD (_coacd_input)
-    return coacd.run_coacd(mesh, **kwargs)
+    return _interruptible(coacd.run_coacd, mesh, **kwargs)
+
+
+def _interruptible(fn, *args, **kwargs):
+    """``fn(*args, **kwargs)``, with the main thread's signal handlers live meanwhile.
+
+    CoACD's search (seconds to minutes) is one ctypes call: it releases the GIL but does
+    not return to the interpreter, which runs Python signal handlers only in the main
+    thread between bytecodes, so Ctrl-C or SIGTERM would wait for the whole search. In
+    the main thread the call therefore runs in a daemon thread while the main thread
+    waits for it in short slices: between two, the interpreter runs a pending handler,
+    whose exception (Ctrl-C, harness.core.errors.Interrupted) propagates at once; the
+    abandoned search runs on in its thread, its result dropped, until it or the process
+    ends (a command exits at once). (One unbounded wait is not enough: a signal
+    the kernel hands to another thread, as it does with the second of two signals in a
+    row, does not wake the main thread from it.) The same call on the same arrays, so
+    the parts are the same. Off the main thread (Dask's task threads) no handler could
+    run anyway: a direct call.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        return fn(*args, **kwargs)
+    done = threading.Event()
+    out: dict = {}
+
+    def target() -> None:
+        try:
+            out["value"] = fn(*args, **kwargs)
+        except BaseException as exc:  # re-raised in the caller's thread
+            out["error"] = exc
+        finally:
+            done.set()
+
+    threading.Thread(target=target, name="coacd", daemon=True).start()
+    while not done.wait(0.1):
+        pass
+    if "error" in out:
+        raise out["error"]
+    return out["value"]
 
 
 def convex_hull_fallback(obj, params: CoacdParams | None = None, reason: str = "",
