@@ -176,9 +176,16 @@ class Executor:
         # The worker processes are started with SIGINT ignored, which they inherit (a
         # Python started with SIGINT ignored keeps it so): otherwise a Ctrl-C to the
         # process group prints a traceback from every Dask worker and nanny.
+        # dashboard_address=None only leaves the dashboard's pages out: the scheduler
+        # still starts its HTTP server, at `dashboard_address or 8787`, and a second
+        # cluster on the machine got "Port 8787 is already in use" on stderr. Its
+        # address goes in scheduler_kwargs (LocalCluster's own argument would switch the
+        # dashboard on): an OS-chosen port on the loopback, like every other port here.
         with _sigint_ignored():
             self.cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1,
                                         processes=True, dashboard_address=None,
+                                        scheduler_kwargs={"dashboard_address":
+                                                          "127.0.0.1:0"},
                                         silence_logs=logging.ERROR)
             self.client = Client(self.cluster)
 
