@@ -79,7 +79,7 @@ def main(argv=None) -> None:
 
     import pandas as pd
 
-    from harness.experiment.fidelity import (
+    from harness.experiment.report.fidelity import (
         better_capacity,
         fidelity_table,
         hold_stats,

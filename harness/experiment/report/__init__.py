@@ -24,7 +24,7 @@ One concept per module, imports pointing down (tests/test_layout.py):
 * :mod:`~harness.experiment.report.findings`: the answers and where grasps were lost;
 * :mod:`~harness.experiment.report.numbers`: :func:`compute_numbers`, every number
   (statistics from :mod:`harness.experiment.stats`, settle / fidelity tables from
-  :mod:`harness.experiment.fidelity`);
+  :mod:`~harness.experiment.report.fidelity`);
 * :mod:`~harness.experiment.report.plots`: the PNG plots;
 * :mod:`~harness.experiment.report.pictures`: the grasp pictures;
 * :mod:`~harness.experiment.report.drawn`: which PNGs of the last report are kept;

@@ -19,7 +19,7 @@ DRAWING_CODE = ("experiment/report/plots.py", "experiment/report/pictures.py",
                 "experiment/report/tables.py", "experiment/report/values.py",
                 "experiment/report/predictors.py", "experiment/report/breaking.py",
                 "experiment/report/strategies.py", "experiment/stats.py",
-                "experiment/fidelity.py", "analytic/friction.py", "geometry/objects.py",
+                "experiment/report/fidelity.py", "analytic/friction.py", "geometry/objects.py",
                 "geometry/primitives.py", "geometry/loading.py")
 
 # and the libraries that draw them or build and decimate the meshes

@@ -21,6 +21,7 @@ import math
 
 import numpy as np
 
+from harness.experiment.report.tables import as_float
 from harness.experiment.report.values import ci_text, metric_label, num, num_text
 from harness.experiment.stats import (
     BOOTSTRAP,
@@ -37,16 +38,11 @@ OUTCOMES = ("hold_probability", "end_to_end")
 AUC_THRESHOLD = 0.5
 
 
-def _as_float(col) -> np.ndarray:
-    import pandas as pd
-    return pd.to_numeric(col, errors="coerce").to_numpy(float)
-
-
 def outcome_values(g, outcome: str) -> np.ndarray:
     """The per-grasp outcome (NaN where undefined) of grasps.csv rows ``g``."""
     if outcome == "hold_probability":
-        return _as_float(g["hold_probability"])
-    n, k = _as_float(g["executions"]), _as_float(g["executions_held"])
+        return as_float(g["hold_probability"]).to_numpy(float)
+    n, k = (as_float(g[c]).to_numpy(float) for c in ("executions", "executions_held"))
     with np.errstate(invalid="ignore", divide="ignore"):
         return np.where(n > 0, k / n, np.nan)
 
@@ -67,12 +63,12 @@ def execution_predictor_rows(g, metrics=None, tag: str = "execution") -> list[di
     if "hold_probability" not in g:
         return []
     cols = [c for c in (metrics or EXECUTION_METRICS)
-            if c in g and np.isfinite(_as_float(g[c])).any()]
+            if c in g and np.isfinite(as_float(g[c])).any()]
     rows = []
     for outcome in OUTCOMES:
         y_all = outcome_values(g, outcome)
         for col in cols:
-            s = _as_float(g[col])
+            s = as_float(g[col]).to_numpy(float)
             ok = np.isfinite(s) & np.isfinite(y_all)
             s, y = s[ok], y_all[ok]
             pos = y >= AUC_THRESHOLD

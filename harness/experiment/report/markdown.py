@@ -164,7 +164,7 @@ def _write_report(out_dir: Path, say, digests, tables, cfg, g, pictures_job, dra
                ("breaking_vs_eps.png", lambda p: len(g) and plot_breaking(g, trials, grip, p))]
     drawers.append(("calibration.png", lambda p: len(g) and plot_reliability(g, p)))
     if nums["fidelity"]:
-        from harness.experiment.fidelity import plot_break_vs_capacity
+        from harness.experiment.report.fidelity import plot_break_vs_capacity
         drawers.append(("fidelity.png", lambda p: plot_break_vs_capacity(trials, p)))
     keys = {name: drawn.key("plot", name, data, grip) for name, _ in drawers}
     kept = [name for name, _ in drawers if drawn.kept(name, keys[name])]

@@ -51,14 +51,18 @@ def confusion_table(nums: dict) -> list[str]:
 
 
 def fidelity_section(nums: dict, tr) -> list[str]:
-    """Simulated break against analytic capacity (:mod:`harness.experiment.fidelity`);
+    """Simulated break against analytic capacity (:mod:`~harness.experiment.report.fidelity`);
     nothing without breaks and capacities."""
     if not nums["fidelity"]:
         return []
-    from harness.experiment import fidelity
+    from harness.experiment.report.fidelity import (
+        better_capacity,
+        fidelity_markdown,
+        fidelity_table,
+    )
     both = all(c in tr for c in ("capacity_l1", "capacity_linf"))
-    better = fidelity.better_capacity(tr) if both else None
-    return [fidelity.fidelity_markdown(fidelity.fidelity_table(tr), better), ""]
+    better = better_capacity(tr) if both else None
+    return [fidelity_markdown(fidelity_table(tr), better), ""]
 
 
 def decomposition_section(nums: dict) -> list[str]:
@@ -182,7 +186,7 @@ def predictor_tables(nums: dict) -> list[str]:
 
 
 def settle_section(tables: dict, g) -> list[str]:
-    from harness.experiment.fidelity import settle_markdown, settle_table
+    from harness.experiment.report.fidelity import settle_markdown, settle_table
     tr = tables["trials"]
     if not len(tr) or "grasp_id" not in tr:
         return ["## Settle outcome", "", "No trials.", ""]

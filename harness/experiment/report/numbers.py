@@ -4,7 +4,7 @@
 grasps.csv / trials.csv / timings.csv per population, scope, predictor and strategy
 (:mod:`~harness.experiment.report.predictors`, :mod:`~harness.experiment.report.strategies`,
 :mod:`~harness.experiment.report.breaking`, :mod:`~harness.experiment.report.findings`),
-with the settle / fidelity tables of :mod:`harness.experiment.fidelity`.
+with the settle / fidelity tables of :mod:`~harness.experiment.report.fidelity`.
 """
 
 from __future__ import annotations
@@ -124,7 +124,7 @@ def _predictor_numbers(g, raw_grasps, used: list[str], cfg: dict) -> dict:
 def _settle_numbers(tr, g) -> dict:
     """The settle table, never-disturbed grasp units per status, and the hold per group
     (end to end, then conditional on settling); empty without trials."""
-    from harness.experiment.fidelity import hold_stats, settle_table
+    from harness.experiment.report.fidelity import hold_stats, settle_table
     if not (len(tr) and "grasp_id" in tr):
         return {"settle_table": [], "never_disturbed_by_status": {}, "hold_by_group": []}
     settle = settle_table(tr, g)
@@ -155,7 +155,11 @@ def _break_numbers(g, tr) -> dict:
 
 
 def _fidelity_numbers(tr) -> dict:
-    from harness.experiment.fidelity import CAPACITY_COLUMNS, better_capacity, fidelity_table
+    from harness.experiment.report.fidelity import (
+        CAPACITY_COLUMNS,
+        better_capacity,
+        fidelity_table,
+    )
     caps = [c for c in CAPACITY_COLUMNS if c in tr]
     if not len(tr) or "break_magnitude" not in tr or not caps or \
             not (np.isfinite(as_float(tr["break_magnitude"]))

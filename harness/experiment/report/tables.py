@@ -68,18 +68,20 @@ def _raw_config(out_dir: Path) -> dict:
 
 
 def as_bool(col):
-    """True-like values (True, 1, "True") -> True; NaN and anything else -> False: a
-    missing outcome never counts as held."""
+    """True-like values (True, 1, "True", "yes") -> True; NaN and anything else -> False:
+    a missing outcome never counts as held. The report's one reading of a flag column."""
     if col.dtype == bool:
         return col
     return col.map(lambda v: v is True or (isinstance(v, (int, float, np.bool_, np.integer))
                                            and not isinstance(v, bool)
                                            and math.isfinite(float(v)) and float(v) == 1)
-                   or (isinstance(v, str) and v.strip().lower() in ("true", "1", "1.0"))
-                   ).astype(bool)
+                   or (isinstance(v, str)
+                       and v.strip().lower() in ("true", "1", "1.0", "yes"))).astype(bool)
 
 
 def as_float(col):
+    """A column as floats: numbers as they are, bools (and "true" / "false" in an object
+    column) -> 1 / 0, anything else NaN. The report's one reading of a numeric column."""
     import pandas as pd
     if col.dtype == bool:
         return col.astype(float)

@@ -27,13 +27,15 @@ from pathlib import Path
 
 import numpy as np
 
+from harness.experiment.report.tables import as_bool, as_float
 from harness.experiment.stats import spearman
+from harness.sim import protocol
 
 GRASP_KEYS = ("task_id", "object", "strategy", "mu", "repetition", "grasp_id")
 CONDITION_KEYS = ("controller", "finger", "profile")
 NOT_DISTURBED = ("geometry_mismatch", "settle_failed", "no_contact")
-CAPACITY_COLUMNS = ("capacity_l1", "capacity_linf", "capacity_l1_circ", "capacity_linf_circ",
-                    "capacity_l1_soft")
+# trials.csv's capacity columns, as harness.sim.shake names them
+CAPACITY_COLUMNS = tuple(f"capacity_{name}" for name in protocol.CAPACITY_COLUMNS)
 FIDELITY_GROUPS = ("object", "controller", "finger", "profile")
 SETTLE_GROUPS = ("object", "strategy", "controller", "finger", "profile")
 HOLD_GROUPS = ("object", "strategy", "controller", "finger", "profile")
@@ -46,27 +48,19 @@ def _present(df, names) -> list[str]:
     return [c for c in names if c in df.columns]
 
 
-def _bool_column(df, name: str, default: bool):
-    """A boolean column where NaN / missing / anything not true-like is False (or default
-    for a missing column): a NaN never counts as held."""
+def _flag(df, name: str):
+    """:func:`as_bool` of column ``name`` (a NaN never counts as held); all False where
+    ``df`` lacks it."""
     import pandas as pd
-    if name not in df.columns:
-        return pd.Series(default, index=df.index, dtype=bool)
-    col = df[name]
-    if col.dtype == bool:
-        return col
-    truthy = {"true", "1", "1.0", "yes"}
-    return col.map(lambda v: (v is True) or (isinstance(v, (int, float, np.bool_))
-                                             and not isinstance(v, bool)
-                                             and math.isfinite(float(v)) and float(v) == 1)
-                   or (isinstance(v, str) and v.strip().lower() in truthy)).astype(bool)
+    return as_bool(df[name]) if name in df.columns else \
+        pd.Series(False, index=df.index, dtype=bool)
 
 
 def _numeric(df, name: str):
+    """:func:`as_float` of column ``name``; all NaN where ``df`` lacks it."""
     import pandas as pd
-    if name not in df.columns:
-        return pd.Series(np.nan, index=df.index, dtype=float)
-    return pd.to_numeric(df[name], errors="coerce").astype(float)
+    return as_float(df[name]) if name in df.columns else \
+        pd.Series(np.nan, index=df.index, dtype=float)
 
 
 def _with_grasp_info(grasps, trials):
@@ -85,7 +79,7 @@ def _with_grasp_info(grasps, trials):
 def _hold_rows(trials):
     """Trials without the zero-disturbance controls."""
     if "control" in trials.columns:
-        return trials[~_bool_column(trials, "control", False)]
+        return trials[~_flag(trials, "control")]
     if "direction" in trials.columns:
         return trials[trials["direction"].astype(str) != "none"]
     return trials
@@ -108,15 +102,15 @@ def grasp_outcomes(trials, grasps=None):
     status = t["status"].astype(str) if "status" in t.columns else \
         pd.Series("", index=t.index)
     if "settled" in t.columns:
-        row_settled = _bool_column(t, "settled", False)
+        row_settled = _flag(t, "settled")
     else:
         # Older tables: grasp-level statuses, or unstable / jammed before any disturbance
         # (no measured translation), mean the rows were never simulated.
         unmeasured = ~np.isfinite(_numeric(t, "translation_m"))
         row_settled = ~(status.isin(NOT_DISTURBED)
                         | (status.isin(("unstable", "jammed")) & unmeasured))
-    held = _bool_column(t, "held", False)
-    ctrl = _bool_column(t, "control", False) if "control" in t.columns else \
+    held = _flag(t, "held")
+    ctrl = _flag(t, "control") if "control" in t.columns else \
         (t["direction"].astype(str) == "none" if "direction" in t.columns
          else pd.Series(False, index=t.index))
     work = pd.DataFrame({k: t[k] for k in keys})
@@ -283,7 +277,7 @@ def fidelity_table(trials, groups: tuple[str, ...] = FIDELITY_GROUPS):
 
 def _settled_rows(t):
     if "settled" in t.columns:
-        return _bool_column(t, "settled", False)
+        return _flag(t, "settled")
     status = t["status"].astype(str) if "status" in t.columns else None
     if status is None:
         return np.isfinite(_numeric(t, "translation_m"))
