@@ -126,6 +126,35 @@ def test_settle_table_and_markdown(tables):
     assert "2 of 5 grasp units" in md and "settle_failed 1" in md and "no_contact 1" in md
 
 
+def test_every_grasp_level_status_of_sim_is_never_disturbed(tables):
+    # harness.sim.shake's five grasp-level statuses; the copy this module had listed three
+    # (no settle_unstable, no jammed), so without a settled column a settle_unstable grasp
+    # counted as settled and the settle table only had a column for the statuses it saw.
+    from harness.sim.shake import NOT_DISTURBED_STATUSES
+    grasps, trials = tables
+    grasps = pd.concat([grasps, pd.DataFrame({
+        "task_id": [0, 0], "grasp_id": [5, 6], "object": ["box"] * 2,
+        "strategy": ["uniform"] * 2, "eps_l1": [0.3, 0.3]})], ignore_index=True)
+    trials = pd.concat([trials, pd.DataFrame(
+        _rows(5, 0, False, "settle_unstable", [False] * 4)
+        + _rows(6, 0, False, "jammed", [False] * 4))], ignore_index=True)
+    # a settled grasp whose trials jammed stays settled
+    trials.loc[(trials["grasp_id"] == 4) & (trials["direction"] == "d0"), "status"] = "jammed"
+    for t in (trials, trials.drop(columns=["settled"])):
+        u = grasp_outcomes(t, grasps).set_index("grasp_id")
+        assert list(u.loc[[4, 5, 6], "settled"]) == [True, False, False]
+        assert list(u.loc[[5, 6], "not_disturbed_status"]) == ["settle_unstable", "jammed"]
+        s = settle_table(t, grasps).set_index("strategy")
+        assert s.loc["uniform", "grasps"] == 6 and s.loc["uniform", "not_disturbed"] == 3
+        assert (s.loc["uniform", "settle_unstable"], s.loc["uniform", "jammed"]) == (1, 1)
+        for conditional in (False, True):
+            pd.testing.assert_frame_equal(hold_stats(grasps, trials, conditional),
+                                          hold_stats(grasps, t, conditional))
+    # every grasp-level status has its column, in sim's order, seen or not
+    cols = list(settle_table(*tables[::-1]).columns)
+    assert [c for c in cols if c in NOT_DISTURBED_STATUSES] == list(NOT_DISTURBED_STATUSES)
+
+
 def test_fidelity_table_median_iqr_spearman(tables):
     _, trials = tables
     f = fidelity_table(trials).set_index("capacity")

@@ -8,8 +8,9 @@ trials.csv); columns are read defensively, because the shake adds them over time
   and the condition (``controller``, ``finger``, ``profile``). The same grasp may settle
   under ``oracle`` and not under ``equal``; each is its own unit.
 * A unit was **never disturbed** when it did not settle: ``settled`` False where the shake
-  writes that column, else every row has a grasp-level status (``NOT_DISTURBED``) or
-  ``unstable`` / ``jammed`` with no measured translation (the older tables).
+  writes that column, else (the older tables) every row has a status only a grasp can
+  have (``GRASP_ONLY``) or one a trial can have too (``jammed``; ``unstable``, the older
+  tables' settle failure) with no measured translation.
 * **End to end**, never-disturbed units count as not held (their rows are ``held``
   False); **conditional**, they are left out (the settle gate must not act as
   the label). Zero-disturbance control trials (``control`` True) measure creep, not hold,
@@ -30,10 +31,16 @@ import numpy as np
 from harness.experiment.report.tables import as_bool, as_float
 from harness.experiment.stats import spearman
 from harness.sim import protocol
+from harness.sim.shake import NOT_DISTURBED_STATUSES, TRIAL_STATUSES
 
 GRASP_KEYS = ("task_id", "object", "strategy", "mu", "repetition", "grasp_id")
 CONDITION_KEYS = ("controller", "finger", "profile")
-NOT_DISTURBED = ("geometry_mismatch", "settle_failed", "no_contact")
+# The statuses decided before any disturbance (harness.sim.shake, one column each in the
+# settle table) and those of them no trial can have: only they tell a never-disturbed row
+# without the settled column (jammed is a trial status too).
+NOT_DISTURBED = NOT_DISTURBED_STATUSES
+GRASP_ONLY = tuple(s for s in NOT_DISTURBED if s not in TRIAL_STATUSES)
+_ALSO_TRIAL = tuple(s for s in NOT_DISTURBED if s in TRIAL_STATUSES) + ("unstable",)
 # trials.csv's capacity columns, as harness.sim.shake names them
 CAPACITY_COLUMNS = tuple(f"capacity_{name}" for name in protocol.CAPACITY_COLUMNS)
 FIDELITY_GROUPS = ("object", "controller", "finger", "profile")
@@ -107,8 +114,7 @@ def grasp_outcomes(trials, grasps=None):
         # Older tables: grasp-level statuses, or unstable / jammed before any disturbance
         # (no measured translation), mean the rows were never simulated.
         unmeasured = ~np.isfinite(_numeric(t, "translation_m"))
-        row_settled = ~(status.isin(NOT_DISTURBED)
-                        | (status.isin(("unstable", "jammed")) & unmeasured))
+        row_settled = ~(status.isin(GRASP_ONLY) | (status.isin(_ALSO_TRIAL) & unmeasured))
     held = _flag(t, "held")
     ctrl = _flag(t, "control") if "control" in t.columns else \
         (t["direction"].astype(str) == "none" if "direction" in t.columns
@@ -281,7 +287,7 @@ def _settled_rows(t):
     status = t["status"].astype(str) if "status" in t.columns else None
     if status is None:
         return np.isfinite(_numeric(t, "translation_m"))
-    return ~status.isin(NOT_DISTURBED) & np.isfinite(_numeric(t, "translation_m"))
+    return ~status.isin(GRASP_ONLY) & np.isfinite(_numeric(t, "translation_m"))
 
 
 def better_capacity(trials, candidates: tuple[str, str] = ("capacity_l1", "capacity_linf"),
