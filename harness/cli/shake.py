@@ -50,7 +50,7 @@ def _defaults() -> dict[str, dict]:
 
 
 def register(sub) -> None:
-    from harness.sim import controllers, hand, protocol
+    from harness.sim import controllers, hand, profiles, protocol
     defaults = _defaults()
     scene_d, shake_d = defaults["scene"], defaults["shake"]
     p = sub.add_parser("shake", help="shake grasps in MuJoCo: apply disturbance wrenches, "
@@ -65,7 +65,7 @@ def register(sub) -> None:
     p.add_argument("--magnitudes", type=float, nargs="+", default=None,
                    help=f"disturbance magnitudes relative to the grip (default "
                         f"{' '.join(str(m) for m in shake_d['magnitudes'])})")
-    mods = {"CONTROLLERS": controllers, "FINGERS": hand, "PROFILES": protocol,
+    mods = {"CONTROLLERS": controllers, "FINGERS": hand, "PROFILES": profiles,
             "MODES": protocol}
     for flag, owner, field, const, text in _CHOICES:
         p.add_argument(flag, default=None, choices=getattr(mods[const], const),

@@ -29,12 +29,12 @@ columns.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 
 import numpy as np
 
 from harness.core.errors import ConfigError
+from harness.sim.bisection import bisect, bisection_record
 from harness.sim.scene import N_FINGERS
 
 AXES = ("px", "mx", "py", "my", "pz", "mz")       # +x, -x, +y, -y, +z, -z
@@ -83,30 +83,12 @@ def g_capacities(points, normals, com, rho: float, mu: float, mass_kg: float,
     return N_FINGERS * np.asarray(t, float) * grip_force_n / (mass_kg * gravity_mps2)
 
 
-def _rising(sim, shake):
-    """The trial reads its step rise rate from its config: a copy with ``g_rise_rate``."""
-    return dataclasses.replace(sim.c, step_rise_rate=float(shake.g_rise_rate))
-
-
 def bisect_g(sim, u: np.ndarray, weight: float, shake):
     """Largest multiple of ``weight`` (grip units) held along ``u`` in [0, g_max], rising
-    steps -> (lo g, hi g or NaN, result at lo or None, result at hi or None)."""
-    saved, sim.c = sim.c, _rising(sim, shake)
-    try:
-        res = sim.trial(u, shake.g_max * weight, "step")
-        if res["held"]:
-            return shake.g_max, math.nan, res, None
-        lo, hi, res_lo, res_hi = 0.0, shake.g_max, None, res
-        for _ in range(shake.g_iters):
-            mid = 0.5 * (lo + hi)
-            r = sim.trial(u, mid * weight, "step")
-            if r["held"]:
-                lo, res_lo = mid, r
-            else:
-                hi, res_hi = mid, r
-        return lo, hi, res_lo, res_hi
-    finally:
-        sim.c = saved
+    steps at ``g_rise_rate`` -> (lo g, hi g or NaN, result at lo or None, result at hi or
+    None)."""
+    return bisect(lambda k: sim.trial(u, k * weight, "step", rise_rate=shake.g_rise_rate),
+                  shake.g_max, shake.g_iters)
 
 
 def g_rows(rows, sim, weight: float, caps_g: np.ndarray, shake, failed_rec=None,
@@ -124,11 +106,7 @@ def g_rows(rows, sim, weight: float, caps_g: np.ndarray, shake, failed_rec=None,
                 continue
             steps0 = sim.steps
             lo, hi, res_lo, res_hi = bisect_g(sim, u, weight, shake)
-            res = dict(res_hi if res_lo is None else res_lo)
-            res["held"] = res_lo is not None
-            res["status"] = "held" if res_hi is None else res_hi["status"]
-            res["unstable"] = res_hi is not None and res_hi["unstable"]
-            res["sim_steps"] = sim.steps - steps0
+            res = bisection_record(res_lo, res_hi, sim.steps - steps0)
             brk = math.nan if res_hi is None else hi * weight
             _add(rows, G_LABELS[i], u, lo * weight, res, brk, (lo, hi, caps_g[i]), "step")
     amp = shake.shake_amplitude_g

@@ -14,10 +14,10 @@ import numpy as np
 from harness.core import validate
 from harness.core.errors import ConfigError
 from harness.sim.controllers import CONTROLLERS
+from harness.sim.profiles import PROFILES as _PROFILE_REGISTRY
 from harness.sim.scene import SceneConfig
 
 MODES = ("fixed", "bisect")
-PROFILES = ("step", "ramp", "shake")
 # capacity name -> (budget model, cone) of harness.analytic.capacity.direction_capacity
 CAPACITY_COLUMNS = {"l1": ("l1", "linear"), "linf": ("linf", "linear"),
                     "l1_circ": ("l1", "circular"), "linf_circ": ("linf", "circular"),
@@ -75,7 +75,7 @@ class ShakeConfig:
     """The shake protocol (the scene and hand are ``SceneConfig``). Reasons: docs/protocol.md."""
 
     controller: str = "oracle"           # CONTROLLERS: what the grip is computed from
-    profile: str = "step"                # PROFILES
+    profile: str = "step"                # a name of harness.sim.profiles.PROFILES
     magnitudes: tuple[float, ...] = (0.25, 0.5, 1.0)  # disturbance / grip (fixed mode)
     directions: str = "axes"             # "axes" | "random:K" | "gravity", joined by "+"
     mode: str = "fixed"                  # "fixed" | "bisect" (step and shake profiles)
@@ -162,7 +162,7 @@ class ShakeConfig:
     def _check_disturbances(self) -> None:
         """The controller, profile, magnitudes, directions and mode (the [disturbances])."""
         validate.choice(self, "controller", CONTROLLERS)
-        validate.choice(self, "profile", PROFILES)
+        validate.choice(self, "profile", tuple(_PROFILE_REGISTRY))  # the live registry
         mags = self.magnitudes
         try:
             mags = tuple(float(m) for m in (mags if isinstance(mags, (tuple, list)) else ()))
@@ -174,9 +174,10 @@ class ShakeConfig:
         object.__setattr__(self, "magnitudes", mags)
         parse_directions(self.directions)
         validate.choice(self, "mode", MODES)
-        if self.profile == "ramp" and self.mode == "bisect":
-            raise ConfigError("mode = 'bisect' does not apply to profile = 'ramp' (a ramp "
-                              "finds the breaking magnitude itself); use mode = 'fixed'")
+        refusal = _PROFILE_REGISTRY[self.profile].bisect_refusal
+        if refusal and self.mode == "bisect":
+            raise ConfigError(f"mode = 'bisect' does not apply to profile = "
+                              f"'{self.profile}' ({refusal}); use mode = 'fixed'")
         _positive(self, "bisect_max", 1e6)
         validate.integer(self, "bisect_iters", 1, 30)
         _positive(self, "ramp_rate", 1e4)

@@ -58,6 +58,7 @@ from harness.sim.controllers import commanded_grip
 from harness.sim.disturbances import GRAVITY_LABELS, disturbance_directions, scaled_wrench
 from harness.sim.execution import EXECUTION_COLUMNS, draw_execution, noise_on, noise_sigmas
 from harness.sim.frame import sim_frame
+from harness.sim.profiles import get_profile
 from harness.sim.protocol import CAPACITY_COLUMNS, ShakeConfig
 from harness.sim.scene import GRAVITY_MPS2, SceneConfig, build_scene, object_parts
 from harness.sim.trial import GraspSim
@@ -311,54 +312,20 @@ def _execution_rows(frame, pts, nrm, gid: int, base: dict, caps, dirs, labels,
 def _rows_not_run(rows: _Rows, rec: dict, label: str, u, di: int, weight: float,
                   shake: ShakeConfig) -> None:
     """The rows a direction would have had, for a grasp whose trials are not run."""
-    if label in GRAVITY_LABELS:
-        mags = (weight,)
-    elif shake.mode == "fixed" and shake.profile != "ramp":
-        mags = shake.magnitudes
-    else:
-        mags = (0.0,)
+    mags = (weight,) if label in GRAVITY_LABELS \
+        else get_profile(shake.profile).planned_magnitudes(shake)
     for mag in mags:
         rows.add(label, u, mag, _not_run(rec), math.nan, di)
 
 
 def _direction_rows(rows: _Rows, sim: GraspSim, label: str, u, di: int, weight: float,
                     shake: ShakeConfig) -> None:
-    """The trials along one direction of a settled grasp (see :func:`shake_grasps`)."""
+    """The trials along one direction of a settled grasp (see :func:`shake_grasps`): a
+    gravity direction's one trial at the weight, else the profile's rows."""
     if label in GRAVITY_LABELS:
         rows.add(label, u, weight, sim.trial(u, weight, shake.profile), math.nan, di)
-    elif shake.profile == "ramp":
-        res = sim.trial(u, 0.0, "ramp")
-        rows.add(label, u, res["ramp_held"], res, res["ramp_break"], di)
-    elif shake.mode == "fixed":
-        for mag in shake.magnitudes:
-            rows.add(label, u, mag, sim.trial(u, mag, shake.profile), math.nan, di)
     else:
-        steps0 = sim.steps
-        lo, hi, res_lo, res_hi = _bisect(sim, u, shake)
-        # Measurements of the largest held trial (of the breaking one if none held).
-        res = dict(res_hi if res_lo is None else res_lo)
-        res["held"] = res_lo is not None
-        res["status"] = "held" if res_hi is None else res_hi["status"]
-        res["unstable"] = res_hi is not None and res_hi["unstable"]
-        res["sim_steps"] = sim.steps - steps0   # all trials of this bisection
-        rows.add(label, u, lo, res, math.nan if res_hi is None else hi, di)
-
-
-def _bisect(sim: GraspSim, u: np.ndarray, shake: ShakeConfig):
-    """Largest held magnitude in [0, bisect_max] along u -> (lo, hi, res_lo, res_hi)."""
-    prof = shake.profile
-    res = sim.trial(u, shake.bisect_max, prof)
-    if res["held"]:
-        return shake.bisect_max, math.nan, res, None
-    lo, hi, res_lo, res_hi = 0.0, shake.bisect_max, None, res
-    for _ in range(shake.bisect_iters):
-        mid = 0.5 * (lo + hi)
-        r = sim.trial(u, mid, prof)
-        if r["held"]:
-            lo, res_lo = mid, r
-        else:
-            hi, res_hi = mid, r
-    return lo, hi, res_lo, res_hi
+        get_profile(shake.profile).direction_rows(rows, sim, label, u, di, shake)
 
 
 def _not_run(rec: dict) -> dict:

@@ -14,6 +14,7 @@ import numpy as np
 
 from harness.sim.controllers import model_grip
 from harness.sim.disturbances import scaled_wrench
+from harness.sim.profiles import Profile, get_profile
 from harness.sim.protocol import ShakeConfig
 from harness.sim.scene import SceneConfig
 
@@ -49,12 +50,10 @@ class _Watch:
         self.prev = None
         self.last_rates = None
 
-    def result(self, profile: str, ramp_max: float, steps: int) -> dict:
+    def result(self, profile: Profile, c: ShakeConfig, steps: int) -> dict:
         """The trial's record (see GraspSim.trial)."""
-        out = {"sim_steps": steps, "ramp_held": self.held_mag if profile == "ramp" else math.nan,
+        out = {"sim_steps": steps, "ramp_held": profile.held_magnitude(self, c),
                "ramp_break": self.brk}
-        if profile == "ramp" and not (self.broke or self.unstable or self.jammed):
-            out["ramp_held"] = ramp_max
         if self.unstable:
             out.update({"held": False, "translation_m": math.nan, "rotation_deg": math.nan,
                         "max_slip_m": math.nan, "max_tip_force_n": math.nan,
@@ -355,31 +354,38 @@ class GraspSim:
                 "contact_normal_error_deg": self.normal_err_deg}
 
     # -- one trial --
-    def trial(self, direction: np.ndarray, magnitude: float, profile: str = "step") -> dict:
+    def trial(self, direction: np.ndarray, magnitude: float, profile: str = "step",
+              rise_rate: float | None = None) -> dict:
         """Restore the settled state and apply the disturbance along ``direction`` (unit,
-        scaled wrench space) with ``profile``; ``magnitude`` is the step / shake amplitude
-        (ignored by the ramp). Returns the trial's measurements; for the ramp also
-        ``ramp_held`` (largest magnitude held) and ``ramp_break`` (NaN if none broke)."""
+        scaled wrench space) with ``profile`` (a name of harness.sim.profiles.PROFILES);
+        ``magnitude`` is the step / shake amplitude (ignored by the ramp); ``rise_rate``
+        a step's rise rate, grip/s (None: the config's ``step_rise_rate``). Returns the
+        trial's measurements; for the ramp also ``ramp_held`` (largest magnitude held)
+        and ``ramp_break`` (NaN if none broke)."""
         mj, m, d, c = self.mj, self.m, self.d, self.c
         mj.mj_setState(m, d, self.state, self.state_spec)
         for w in self.warn_ids:
             d.warning[w].number = 0
+        prof = get_profile(profile)
         unit_w = scaled_wrench(direction, 1.0, self.hand.grip_force_n, self.rho)
         dt = self.sc.timestep_s
-        n, n_rise = self._trial_steps(profile, magnitude)
-        chunk = c.check_every_steps if profile == "step" else c.profile_update_steps
+        n, n_rise = prof.schedule(c, dt, magnitude,
+                                  c.step_rise_rate if rise_rate is None else rise_rate)
+        chunk = prof.chunk_steps(c)
         watch = _Watch(c)
-        # Early exit (step trials under a load, after the rise): the outcome is decided once
-        # no threshold still uncrossed can be reached in the rest of the window at
+        # Early exit (under a load, after the rise): the outcome is decided once no
+        # threshold still uncrossed can be reached in the rest of the window at
         # early_exit_safety x the fastest rate seen over the last two checks.
-        quiet = c.early_exit and profile == "step" and magnitude > 0
+        quiet = c.early_exit and prof.early_exit and magnitude > 0
         n_quiet = n_rise + int(round(c.early_exit_min_s / dt))
         done = 0
         d.xfrc_applied[:] = 0.0
-        if profile == "step" and n_rise == 0:
-            d.xfrc_applied[self.body] = magnitude * unit_w
+        first = prof.initial_load(magnitude, n_rise)
+        if first is not None:
+            d.xfrc_applied[self.body] = first * unit_w
         while done < n:
-            k = self._apply_load(profile, magnitude, unit_w, done, min(chunk, n - done), n_rise)
+            k, load = prof.load(c, dt, magnitude, done, min(chunk, n - done), n_rise)
+            d.xfrc_applied[self.body] = load * unit_w
             self._run(k)
             done += k
             # Pose and slip after every chunk (the ramp's break needs them); the costlier
@@ -389,49 +395,12 @@ class GraspSim:
             if full and self._bad():
                 self._blown_or_thrown(watch)
                 break
-            if self._observe(watch, full, profile, done):
+            if self._observe(watch, full, prof, done):
                 break
             if quiet and full and done >= n_rise and self._decided(watch, done, n, n_quiet):
                 break
         d.xfrc_applied[self.body] = 0.0
-        return watch.result(profile, c.ramp_max, done)
-
-    def _trial_steps(self, profile: str, magnitude: float) -> tuple[int, int]:
-        """(steps of the whole trial, steps of a step's rise)."""
-        c, dt = self.c, self.sc.timestep_s
-        if profile == "ramp":
-            return max(1, int(math.ceil(c.ramp_max / c.ramp_rate / dt))), 0
-        n = max(1, int(round(c.window_s / dt)))
-        n_rise = 0
-        if profile == "step":
-            # The full magnitude is held for the whole window after the rise.
-            # Smoothstep 3x^2 - 2x^3 over 1.5 m / rate: its peak rate is step_rise_rate
-            # and its rate is continuous at the end (no ringing from a kink).
-            n_rise = int(round(1.5 * magnitude / c.step_rise_rate / dt))
-            n += n_rise
-        return n, n_rise
-
-    def _apply_load(self, profile: str, magnitude: float, unit_w: np.ndarray, done: int,
-                    k: int, n_rise: int) -> int:
-        """Set the disturbance for the next chunk of ``k`` steps -> the chunk's steps."""
-        c, d, dt = self.c, self.d, self.sc.timestep_s
-        if done < n_rise:
-            # Step rise: a staircase of profile_update_steps (the value at the chunk's
-            # midpoint), then constant.
-            k = min(c.profile_update_steps, n_rise - done)
-            x = min(1.0, (done + 0.5 * k) / n_rise)
-            d.xfrc_applied[self.body] = magnitude * x * x * (3.0 - 2.0 * x) * unit_w
-        elif profile == "step":
-            d.xfrc_applied[self.body] = magnitude * unit_w
-        if profile == "ramp":
-            # Staircase of profile_update_steps: the value at the chunk's midpoint.
-            mag_now = c.ramp_rate * (done + 0.5 * k) * dt
-            d.xfrc_applied[self.body] = mag_now * unit_w
-        elif profile == "shake":
-            mag_now = magnitude * math.sin(2 * math.pi * c.shake_frequency_hz
-                                           * (done + 0.5 * k) * dt)
-            d.xfrc_applied[self.body] = mag_now * unit_w
-        return k
+        return watch.result(prof, c, done)
 
     def _blown_or_thrown(self, watch: _Watch) -> None:
         """A bad state at a check: thrown out of the grasp (dropped) or blown up (unstable).
@@ -454,7 +423,7 @@ class GraspSim:
         else:
             watch.unstable = True
 
-    def _observe(self, watch: _Watch, full: bool, profile: str, done: int) -> bool:
+    def _observe(self, watch: _Watch, full: bool, profile: Profile, done: int) -> bool:
         """Measure pose, slip (and at a full check tip forces and penetration) into
         ``watch`` -> True when the trial is over (unstable, jammed, broke or left)."""
         d, body, c = self.d, self.body, self.c
@@ -483,13 +452,8 @@ class GraspSim:
             if f > self.jam_n:
                 watch.jammed = True
                 return True
-        if profile == "ramp":
-            dt = self.sc.timestep_s
-            if watch.max_t >= watch.tol_t or watch.max_r >= watch.tol_r \
-                    or watch.max_slip >= watch.tol_s:
-                watch.broke, watch.brk = True, c.ramp_rate * done * dt
-                return True
-            watch.held_mag = c.ramp_rate * done * dt
+        if profile.observe(watch, c, self.sc.timestep_s, done):
+            return True
         if t > watch.leave_t or r > watch.leave_r:
             watch.left = True
             return True

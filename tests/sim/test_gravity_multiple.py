@@ -151,10 +151,10 @@ def test_bisection_is_consistent_the_multiple_holds_and_one_step_more_fails(box)
     u = gm.force_axes()[5]                                   # -z
     lo, hi, res_lo, res_hi = gm.bisect_g(sim, u, weight, shake)
     assert 0 < lo < hi == pytest.approx(lo + 2.0 / 2**4)
-    sim.c = gm._rising(sim, shake)
-    assert sim.trial(u, lo * weight, "step")["held"]
-    assert not sim.trial(u, hi * weight, "step")["held"]
-    assert sim.trial(u, 0.5 * lo * weight, "step")["held"]   # monotone below
+    rise = shake.g_rise_rate
+    assert sim.trial(u, lo * weight, "step", rise_rate=rise)["held"]
+    assert not sim.trial(u, hi * weight, "step", rise_rate=rise)["held"]
+    assert sim.trial(u, 0.5 * lo * weight, "step", rise_rate=rise)["held"]   # monotone below
 
 
 def test_two_g_shake_at_3_hz_survives_along_x_not_along_z(box):

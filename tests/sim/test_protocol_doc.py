@@ -37,3 +37,11 @@ def test_parameter_table_matches_the_configs():
     rows = set(names)
     assert not fields - rows, f"undocumented in docs/protocol.md: {sorted(fields - rows)}"
     assert not rows - fields, f"rows for parameters that do not exist: {sorted(rows - fields)}"
+
+
+def test_the_profiles_line_names_every_registered_profile():
+    """The registry is the list: docs/protocol.md's "Profiles" names its members in its
+    order (a profile added to harness.sim.profiles needs its doc)."""
+    from harness.sim.profiles import PROFILES
+    line = next(ln for ln in DOC.read_text().splitlines() if ln.startswith("* **Profiles**"))
+    assert f"`{' | '.join(PROFILES)}`" in line, (line, list(PROFILES))

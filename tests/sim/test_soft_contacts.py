@@ -20,10 +20,11 @@ from harness.analytic.soft_finger import soft_capacity, soft_epsilon_l1
 from harness.core.errors import ConfigError
 from harness.core.testing import assert_finite
 from harness.geometry.loading import load_object
+from harness.sim.bisection import bisect
 from harness.sim.disturbances import disturbance_directions
 from harness.sim.protocol import ShakeConfig
 from harness.sim.scene import SceneConfig, build_scene, with_contact_model
-from harness.sim.shake import _bisect, _capacities, settle_grasp, shake_grasps
+from harness.sim.shake import _capacities, settle_grasp, shake_grasps
 
 # Two tips at the centre of each +-x face of the box (10 x 6 x 4 cm, centred at its com):
 # they do not collide with each other, so the pinch has two contact points.
@@ -109,8 +110,7 @@ def test_pinch_torque_point_drops_soft_holds_below_capacity_and_breaks_at_it(box
             assert half["held"] and half["rotation_deg"] < 0.1, half
             double = sim.trial(sign * TX, 2.0 * cap)
             assert not double["held"] and double["rotation_deg"] > shake.rotation_tol_deg
-    bis = dataclasses.replace(shake, bisect_max=2.0 * cap, bisect_iters=7)
-    lo, hi, _, _ = _bisect(sim, TX, bis)
+    lo, hi, _, _ = bisect(lambda m: sim.trial(TX, m, shake.profile), 2.0 * cap, 7)
     assert 0.98 * cap <= lo < hi <= 1.02 * cap
 
 
