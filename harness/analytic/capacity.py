@@ -56,6 +56,7 @@ import numpy as np
 from harness.analytic.cone_ipm import circular_wrenches, ipm_capacities
 from harness.analytic.friction import check_mu
 from harness.analytic.friction import cone_edges as _cone_edges
+from harness.core import defaults
 from harness.core.errors import HarnessError
 
 MODELS = ("l1", "linf")
@@ -70,7 +71,7 @@ IPM_RTOL = 1e-8  # the IPM's bracket width: ~1 iteration more than 1e-6 (superli
 
 def direction_capacity(points, normals, com, rho: float, mu: float, directions,
                        model: str = "l1", cone: str = "linear",
-                       cone_edges: int = 8) -> np.ndarray:
+                       cone_edges: int = defaults.CONE_EDGES) -> np.ndarray:
     """Largest resisted disturbance magnitude per direction, (D,) float >= 0, never NaN.
 
     points (4, 3): contact points (m, object frame); normals (4, 3): outward unit normals;
@@ -86,7 +87,7 @@ def direction_capacity(points, normals, com, rho: float, mu: float, directions,
 
 
 def capacity_bracket(points, normals, com, rho: float, mu: float, directions,
-                     model: str = "l1", cone: str = "linear", cone_edges: int = 8,
+                     model: str = "l1", cone: str = "linear", cone_edges: int = defaults.CONE_EDGES,
                      rtol: float | None = None,
                      method: str = "ipm") -> tuple[np.ndarray, np.ndarray]:
     """(lo, hi), each (D,): certified bounds on the capacity (``lo`` = the returned value).

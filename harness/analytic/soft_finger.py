@@ -53,6 +53,7 @@ from harness.analytic.capacity import ZERO_TOL, unit_directions
 from harness.analytic.friction import check_mu, tangent_frames
 from harness.analytic.hull import FC_TOL, qhull  # the point metrics' FC threshold: shared
 from harness.analytic.wrench import primitive_wrenches, wrenches
+from harness.core import defaults
 from harness.core.errors import HarnessError
 
 # singular values of the centred generators below this * the largest one are zero: fewer
@@ -80,7 +81,7 @@ class SoftFinger:
 
     mu: float
     torsion_m: float
-    cone_edges: int = 8
+    cone_edges: int = defaults.CONE_EDGES
     levels: int = 0
 
     def __post_init__(self) -> None:

@@ -36,7 +36,7 @@ FLAGS = (
 
 def register(sub) -> None:
     from harness.planners.common_grasp.config import CommonGraspConfig
-    from harness.planners.config import CONCURRENT_STRATEGIES
+    from harness.planners.strategies import CONCURRENT_STRATEGIES
 
     default = {f.name: f.default for f in dataclasses.fields(CommonGraspConfig)}
     p = sub.add_parser("common-grasp", help="find one grasp configuration common to a set "

@@ -15,8 +15,9 @@ independent streams, derived as for the task of a sweep (harness.experiment.pipe
 
 from __future__ import annotations
 
-# Kept literal (no planner import at --help time); a test checks it against the registry.
-STRATEGY_CHOICES = ("uniform", "near_cm", "medial_point", "random4sp", "random")
+from harness.planners.strategies import ALL as STRATEGY_CHOICES
+from harness.planners.strategies import family, iterations_word
+
 SAMPLE_METHOD_CHOICES = ("even", "facets", "random")
 SURFACE_CHOICES = ("mesh", "collision")
 # CLI flag -> PlanConfig field (None on the command line = the dataclass default).
@@ -228,8 +229,8 @@ def run(args) -> int:
 def budget_text(cfg) -> str:
     """The budget in words: '16 concurrent points, <= 500 grasps (32 per point), time cap
     60 s'."""
-    random = cfg.strategy in ("random4sp", "random")
-    what = "random candidates" if random else "concurrent points"
+    random = family(cfg.strategy) == "random"
+    what = iterations_word(cfg.strategy)
     parts = [f"{cfg.max_iterations} {what}, time cap {cfg.time_limit_s:g} s"
              if cfg.max_iterations is not None else f"time limit {cfg.time_limit_s:g} s"]
     if cfg.max_grasps is not None:
@@ -241,8 +242,7 @@ def budget_text(cfg) -> str:
 
 def time_cap_line(stats: dict, cfg) -> str:
     """One line: the time limit stopped an iteration budget early, and what to change."""
-    random = cfg.strategy in ("random4sp", "random")
-    what = "random candidates" if random else "concurrent points"
+    what = iterations_word(cfg.strategy)
     return (f"the time limit (--time-limit {cfg.time_limit_s:g} s) stopped planning after "
             f"{stats.get('candidates', 0)} of {cfg.max_iterations} {what} "
             "(--max-iterations); the result is not repeatable: raise --time-limit or lower "
@@ -280,7 +280,7 @@ _ORDER = ("candidates", "empty_points", "unspannable_points", "centres_tried", "
 
 def stat_lines(stats: dict, strategy: str) -> list[tuple[str, str, object]]:
     """(label, stats key, value) of the counters worth printing, in reading order."""
-    labels = _RANDOM_LABELS if strategy in ("random4sp", "random") else _CONCURRENT_LABELS
+    labels = _RANDOM_LABELS if family(strategy) == "random" else _CONCURRENT_LABELS
     labels = labels | _COMMON_LABELS
     return [(labels[k], k, stats[k]) for k in _ORDER if k in stats and k in labels]
 
@@ -289,8 +289,8 @@ def empty_hint(stats: dict, cfg, n_samples: int) -> str:
     """One line: why a plan returned no grasps (from its counters) and what to change."""
     stop = stats.get("stopped_by")
     cand = stats.get("candidates", 0)
-    random = cfg.strategy in ("random4sp", "random")
-    what = "random candidates" if random else "concurrent points"
+    random = family(cfg.strategy) == "random"
+    what = iterations_word(cfg.strategy)
     if stop == "time_limit":
         budget = (f"the time limit (--time-limit {cfg.time_limit_s:g} s) stopped it after "
                   f"{cand} {what}")

@@ -21,11 +21,14 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from harness.core import defaults
 from harness.core.errors import ConfigError
+from harness.planners.strategies import ALL as ALL_STRATEGIES
+from harness.planners.strategies import REGISTRY, family
 
 # Strategies of the evaluate sweep: the three concurrent-point samplers, Random4SP, and
 # the unfiltered random control (which makes force closure itself a tested predictor).
-STRATEGIES = ("uniform", "near_cm", "medial_point", "random4sp", "random")
+STRATEGIES = ALL_STRATEGIES
 # The units a mesh file may be in: (name, file units per metre). ``guess_scale`` reads
 # the largest extent in each; a reading is plausible when it is hand-held (the loader's
 # HAND_SIZE_M, 1-50 cm, inclusive: the range it warns outside of), and the guess is the
@@ -54,8 +57,8 @@ class EvaluateOptions:
     """
 
     scale: float | None = None
-    density: float = 500.0
-    mu: tuple[float, ...] = (0.5,)
+    density: float = defaults.DENSITY
+    mu: tuple[float, ...] = (defaults.MU,)
     strategies: tuple[str, ...] = STRATEGIES
     keep_grasps: int = 16
     repetitions: int = 2
@@ -126,7 +129,8 @@ def raw_config(objects: list[str], scale: float, opts: EvaluateOptions) -> dict[
             # geometry check then discards (docs/planners.md).
             "surface": "collision",
             "max_iterations": 8,
-            "iterations": {s: 400 for s in ("random4sp", "random") if s in opts.strategies},
+            "iterations": {s: 400 for s in opts.strategies
+                           if s in REGISTRY and family(s) == "random"},
             "max_grasps": 20000, "keep_grasps": opts.keep_grasps,
         },
         "friction": {"mu": list(opts.mu)},

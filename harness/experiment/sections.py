@@ -13,8 +13,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from harness.core import validate
+from harness.core import defaults, validate
 from harness.core.errors import ConfigError
+from harness.planners.strategies import ALL as ALL_STRATEGIES
 
 EXECUTORS = ("local", "dask")
 SECTIONS = ("sweep", "objects", "planner", "friction", "metrics", "simulation",
@@ -57,7 +58,7 @@ class SweepSection:
 class ObjectsSection:
     names: tuple[str, ...] = ("box",)
     scale: float = 1.0
-    density: float = 500.0           # kg/m^3: mass properties and the simulated object
+    density: float = defaults.DENSITY  # kg/m^3: mass properties and the simulated object
 
     def __post_init__(self) -> None:
         _need(len(self.names) > 0, "names", "a non-empty list of built-ins, models or mesh "
@@ -75,14 +76,12 @@ class ObjectsSection:
 class PlannerSweep:
     """The planner axis of a sweep; the planner's own settings are PlanConfig's."""
 
-    strategies: tuple[str, ...] = ("uniform", "near_cm", "medial_point", "random4sp",
-                                   "random")
+    strategies: tuple[str, ...] = ALL_STRATEGIES  # every registered one, in its order
     iterations: tuple[tuple[str, int], ...] = ()  # per-strategy max_iterations
     keep_grasps: int = 0             # random subset scored + shaken per task; 0 = all
 
     def __post_init__(self) -> None:
-        from harness.planners import CONTROLS, STRATEGIES
-        valid = tuple(STRATEGIES) + tuple(CONTROLS)
+        valid = ALL_STRATEGIES
         _need(len(self.strategies) > 0, "strategies", f"a non-empty list of "
               f"{', '.join(valid)}", list(self.strategies))
         for i, s in enumerate(self.strategies):
@@ -106,11 +105,11 @@ class PlannerSweep:
 
 @dataclass(frozen=True)
 class FrictionSection:
-    mu: tuple[float, ...] = (0.5,)
+    mu: tuple[float, ...] = (defaults.MU,)
     mu_plan: float = 0.0             # 0 = the task's mu
     mu_metric: float = 0.0
     mu_sim: float = 0.0
-    cone_edges: int = 8              # the linearisation of the planner and the metrics
+    cone_edges: int = defaults.CONE_EDGES  # the planner's and the metrics' linearisation
 
     def __post_init__(self) -> None:
         _need(len(self.mu) > 0, "mu", "a non-empty list of numbers > 0", list(self.mu))

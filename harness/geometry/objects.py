@@ -14,10 +14,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from harness.core import defaults
 from harness.core.errors import MeshError
 from harness.geometry.surface_index import TriangleIndex
 
-DEFAULT_DENSITY = 500.0  # kg/m^3, a household-plastic/wood middle value (docs/protocol.md)
+DEFAULT_DENSITY = defaults.DENSITY  # kg/m^3 (harness.core.defaults)
 # Surface samples and contact checks use a copy decimated to this many faces when the mesh
 # has more (mass properties and the convex decomposition keep the full mesh): the facet
 # sampler needs ~1.25 n faces, so 10^5 loses nothing for n <= 80 000 samples, and memory

@@ -15,13 +15,7 @@ import numpy as np
 # Members register themselves on import (one file per member); the package imports them
 # so that the registry is complete whenever any planner module is used.
 from harness.planners import concurrent, random4sp  # noqa: F401
-from harness.planners.config import (
-    CONCURRENT_STRATEGIES,
-    CONTROLS,
-    STRATEGIES,
-    PlanConfig,
-    PlanConfigError,
-)
+from harness.planners.config import PlanConfig, PlanConfigError
 from harness.planners.planner import (
     STOP_GRASPS,
     STOP_ITERATIONS,
@@ -30,6 +24,7 @@ from harness.planners.planner import (
     get_planner,
     register_planner,
 )
+from harness.planners.strategies import CONCURRENT_STRATEGIES, CONTROLS, STRATEGIES
 
 if TYPE_CHECKING:
     from harness.core.grasps import GraspSet

@@ -35,7 +35,6 @@ from math import comb
 import numpy as np
 
 from harness.core.errors import PlannerError
-from harness.planners.config import CONCURRENT_STRATEGIES
 from harness.planners.planner import (
     STOP_ITERATIONS,
     STOP_TIME,
@@ -45,6 +44,7 @@ from harness.planners.planner import (
     random_quadruples,
     register_planner,
 )
+from harness.planners.strategies import CONCURRENT_STRATEGIES
 
 NEAR_CM_SIGMA_FRACTION = 1.0 / 9.0  # sigma = AABB extent / 9 per axis
 SMALL_SET = 32  # up to this |V| all 4-subsets are tested in one array (C(32,4) = 35960)

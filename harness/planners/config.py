@@ -13,14 +13,10 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
-from harness.core import validate
+from harness.core import defaults, validate
 from harness.core.errors import ConfigError, PlannerError
+from harness.planners.strategies import ALL, CONCURRENT_STRATEGIES
 
-CONCURRENT_STRATEGIES = ("uniform", "near_cm", "medial_point")
-STRATEGIES = CONCURRENT_STRATEGIES + ("random4sp",)
-# Not a planner: unfiltered random candidates, the control a sweep needs to test force
-# closure itself as a predictor (random4sp.RandomCandidatesPlanner).
-CONTROLS = ("random",)
 GRASP_SELECTIONS = ("spread", "first")
 # Where surface samples are drawn: the object's mesh, or the boundary of the union of its
 # convex collision parts (CoACD; harness.geometry.collision), what the simulation touches.
@@ -107,8 +103,8 @@ class PlanConfig:
     """
 
     strategy: str = "uniform"
-    mu: float = 0.5
-    cone_edges: int = 8
+    mu: float = defaults.MU
+    cone_edges: int = defaults.CONE_EDGES
     samples: int = 800
     sample_method: str = "even"
     surface: str | None = None
@@ -127,7 +123,7 @@ class PlanConfig:
 
     def __post_init__(self) -> None:
         from harness.geometry.sampling import SAMPLE_METHODS
-        valid = STRATEGIES + CONTROLS
+        valid = ALL
         if self.strategy not in valid:
             raise PlanConfigError(f"strategy = {self.strategy!r} is unknown; "
                                   f"{_suggest(str(self.strategy), valid)}valid: "

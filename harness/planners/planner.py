@@ -50,7 +50,14 @@ _REGISTRY: dict[str, Callable[..., Planner]] = {}
 
 
 def register_planner(*names: str):
-    """Class decorator: make a planner constructible by strategy name(s)."""
+    """Class decorator: make a planner constructible by strategy name(s); each name must
+    have its entry in harness.planners.strategies.REGISTRY (what every list reads)."""
+    from harness.planners.strategies import REGISTRY
+    missing = [n for n in names if n not in REGISTRY]
+    if missing:
+        raise PlannerError(f"planner strategy {', '.join(missing)} has no entry in "
+                           "harness.planners.strategies.REGISTRY; add one there")
+
     def deco(cls):
         for name in names:
             _REGISTRY[name] = cls
@@ -66,6 +73,10 @@ def get_planner(strategy: str | PlanConfig, **changes) -> Planner:
         config = strategy.replace(**changes) if changes else strategy
     else:
         config = PlanConfig().replace(strategy=strategy, **changes)
+    from harness.planners.strategies import REGISTRY
+    if config.strategy in REGISTRY and config.strategy not in _REGISTRY:
+        import importlib
+        importlib.import_module(REGISTRY[config.strategy].module)  # registers its class
     if config.strategy not in _REGISTRY:
         raise PlannerError(f"unknown planner strategy {config.strategy!r}; valid: "
                            f"{', '.join(_REGISTRY)}")

@@ -34,7 +34,7 @@ import numpy as np
 
 from harness.analytic.grip import contact_frames
 from harness.analytic.soft_finger import DEFAULT_TORSION_M
-from harness.core import validate
+from harness.core import defaults, validate
 from harness.core.errors import ConfigError, SimulationError
 from harness.sim.hand import HandConfig
 
@@ -92,8 +92,8 @@ class SceneConfig:
     (MuJoCo's geom ``friction[1]``; unused by point contacts, whose friction[1] stays 0).
     """
 
-    mu: float = 0.5                      # sliding friction in the sim (Borst: 0.5)
-    density: float = 500.0               # kg/m^3 for the object's mass in the sim
+    mu: float = defaults.MU              # sliding friction in the sim
+    density: float = defaults.DENSITY    # kg/m^3 for the object's mass in the sim
     timestep_s: float = 0.002
     gravity: bool = False                # protocol: off, the disturbance is the load
     hand: HandConfig = field(default_factory=HandConfig)

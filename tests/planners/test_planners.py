@@ -700,3 +700,24 @@ def test_strategy_typo_in_another_case_suggests_the_strategy():
     # difflib alone offered 'random' for 'random4SP' (it compares case-sensitively)
     with pytest.raises(Exception, match="did you mean 'random4sp'"):
         PlanConfig(strategy="random4SP")
+
+
+def test_the_strategy_registry_is_every_list():
+    """harness.planners.strategies is the list: every entry builds its planner (its module
+    registers the name), the sweep's default strategies and evaluate's are all of them in
+    its order, and docs/planners.md's table is the registry row for row."""
+    import re
+    from pathlib import Path
+
+    from harness.experiment.evaluate import STRATEGIES as EVALUATE
+    from harness.experiment.sections import PlannerSweep
+    from harness.planners import get_planner
+    from harness.planners.strategies import ALL, ITERATIONS, REGISTRY
+    for name, spec in REGISTRY.items():
+        assert get_planner(name).config.strategy == name
+        assert spec.family in ITERATIONS
+    assert PlannerSweep().strategies == ALL == EVALUATE
+    doc = (Path(__file__).resolve().parents[2] / "docs" / "planners.md").read_text()
+    rows = re.findall(r"^\| `(\w+)` \| (\w+): [^|]+ \| (yes)? ?\| (.+) \|$", doc, re.M)
+    assert [(n, f, c == "yes", w) for n, f, c, w in rows] == [
+        (s.name, s.family, s.control, s.summary) for s in REGISTRY.values()]

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from harness.core import defaults
 from harness.core.errors import HarnessError
 from harness.core.io import note_written, write_atomic, write_json_atomic
 from harness.experiment.report.drawn import Drawn, mesh_stat
@@ -79,7 +80,7 @@ def report_config(out_dir: Path) -> dict:
         return {"sources": {Path(n).stem: n if is_named_object(n)
                             else str(resolve_mesh_path(n, out_dir)) for n in names},
                 "scale": float(objs.get("scale", 1.0)),
-                "density": float(objs.get("density", 500.0)),
+                "density": float(objs.get("density", defaults.DENSITY)),
                 "grip_force_n": float(raw.get("simulation", {}).get(
                     "grip_force_n", HandConfig().grip_force_n)),
                 "note": f"config.toml does not validate with this version of the harness "

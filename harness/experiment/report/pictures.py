@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from harness.core import defaults
 from harness.core.errors import HarnessError
 from harness.experiment.report.plots import _figure, _save
 from harness.experiment.report.tables import METRIC_LABEL, as_float
@@ -226,7 +227,7 @@ def _panel_grid(fig_w: float, fig_h: float, rows: int, cols: int, left=0.01, rig
 
 
 def plot_grasp_pictures(g, object_sources: dict[str, str], path_for, scale: float = 1.0,
-                        density: float = 500.0, only=None) -> dict[str, str]:
+                        density: float = defaults.DENSITY, only=None) -> dict[str, str]:
     """Per object (those in ``only`` where given; ranked by :func:`headline_metric` of all
     of ``g``): the best and the worst grasp of each strategy by that metric, drawn on a
     simplified, shaded surface in an orthographic projection with a scale bar (strategies

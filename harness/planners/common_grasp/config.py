@@ -15,9 +15,9 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
-from harness.core import validate
+from harness.core import defaults, validate
 from harness.core.errors import ConfigError
-from harness.planners.config import CONCURRENT_STRATEGIES
+from harness.planners.strategies import CONCURRENT_STRATEGIES
 
 MAX_PLAN_TIME_S = 86_400.0  # one day: a longer per-object budget is a typo
 
@@ -60,7 +60,7 @@ class CommonGraspConfig:
 
     objects: tuple[str, ...] = ()
     strategy: str = "uniform"
-    mu: float = 0.5
+    mu: float = defaults.MU
     q_min: float = 0.1
     distance_tol: float = 0.05
     angle_tol_deg: float = 0.0
