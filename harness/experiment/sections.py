@@ -81,7 +81,8 @@ class PlannerSweep:
     keep_grasps: int = 0             # random subset scored + shaken per task; 0 = all
 
     def __post_init__(self) -> None:
-        valid = ALL_STRATEGIES
+        from harness.planners.strategies import REGISTRY
+        valid = tuple(REGISTRY)  # the live registry (a planner added at run time counts)
         _need(len(self.strategies) > 0, "strategies", f"a non-empty list of "
               f"{', '.join(valid)}", list(self.strategies))
         for i, s in enumerate(self.strategies):

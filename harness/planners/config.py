@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 from harness.core import defaults, validate
 from harness.core.errors import ConfigError, PlannerError
-from harness.planners.strategies import ALL, CONCURRENT_STRATEGIES
+from harness.planners.strategies import CONCURRENT_STRATEGIES, REGISTRY
 
 GRASP_SELECTIONS = ("spread", "first")
 # Where surface samples are drawn: the object's mesh, or the boundary of the union of its
@@ -123,7 +123,7 @@ class PlanConfig:
 
     def __post_init__(self) -> None:
         from harness.geometry.sampling import SAMPLE_METHODS
-        valid = ALL
+        valid = tuple(REGISTRY)  # the live registry (a planner added at run time counts)
         if self.strategy not in valid:
             raise PlanConfigError(f"strategy = {self.strategy!r} is unknown; "
                                   f"{_suggest(str(self.strategy), valid)}valid: "

@@ -721,3 +721,34 @@ def test_the_strategy_registry_is_every_list():
     rows = re.findall(r"^\| `(\w+)` \| (\w+): [^|]+ \| (yes)? ?\| (.+) \|$", doc, re.M)
     assert [(n, f, c == "yes", w) for n, f, c, w in rows] == [
         (s.name, s.family, s.control, s.summary) for s in REGISTRY.values()]
+
+
+def test_the_documented_planner_runs_where_the_built_ins_run():
+    """docs/extending.md's "Adding a planner" example, run as written: its strategy is
+    accepted by PlanConfig and a sweep's [planner], every grasp it returns is force closure
+    and the same seed gives the same grasps; the registries are restored after."""
+    import re
+    from pathlib import Path
+
+    from harness.analytic.metrics import force_closure
+    from harness.experiment.config import config_from_dict
+    from harness.planners import planner as planner_module
+    from harness.planners.strategies import REGISTRY
+    doc = (Path(__file__).resolve().parents[2] / "docs" / "extending.md").read_text()
+    section = doc.split("## Adding a planner", 1)[1].split("\n## ", 1)[0]
+    try:
+        for block in re.findall(r"```python\n(.*?)```", section, flags=re.S):
+            exec(compile(block, "docs/extending.md", "exec"), {})
+        obj = load_object("box")
+        cfg = PlanConfig(strategy="antipodal", max_iterations=2000, samples=300)
+        s = cfg.surface_samples(obj, 0)
+        a = plan_grasps(obj, s, cfg, np.random.default_rng(3))
+        b = plan_grasps(obj, s, cfg, np.random.default_rng(3))
+        assert len(a) > 10 and np.array_equal(a.indices, b.indices)
+        assert force_closure(a.points, a.normals, obj.center_mass, obj.rho, 0.5).all()
+        sweep = config_from_dict({"objects": {"names": ["box"]}, "planner": {
+            "strategies": ["antipodal"], "max_iterations": 100}})
+        assert sweep.planner.strategies == ("antipodal",)
+    finally:
+        REGISTRY.pop("antipodal", None)
+        planner_module._REGISTRY.pop("antipodal", None)
