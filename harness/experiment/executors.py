@@ -181,12 +181,15 @@ class Executor:
         # cluster on the machine got "Port 8787 is already in use" on stderr. Its
         # address goes in scheduler_kwargs (LocalCluster's own argument would switch the
         # dashboard on): an OS-chosen port on the loopback, like every other port here.
+        # Its logs only at CRITICAL: a task's failure is in its marker and task_errors.csv,
+        # and what the cluster logs at ERROR is its own shutdown under load (a worker's
+        # heartbeat to a scheduler already closing, with a traceback), not news to the user.
         with _sigint_ignored():
             self.cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1,
                                         processes=True, dashboard_address=None,
                                         scheduler_kwargs={"dashboard_address":
                                                           "127.0.0.1:0"},
-                                        silence_logs=logging.ERROR)
+                                        silence_logs=logging.CRITICAL)
             self.client = Client(self.cluster)
 
     def run(self, runner: TaskRunner, cfg: ExperimentConfig, tasks: list[Task],
