@@ -1,5 +1,10 @@
 """`harness ...` command line. Each sub-command lives in harness/cli/<name>.py with
-``register(subparsers)`` (argparse only, no heavy imports) and ``run(args) -> int``.
+``HELP`` (its one line in ``harness --help``), ``register(subparsers)`` (its parser, with
+the choices and defaults read from the stage's own registries and config dataclasses) and
+``run(args) -> int``. A module's top level imports only the standard library: ``harness
+COMMAND`` imports every module for its HELP but registers only COMMAND's parser
+(:func:`build_parser`), so a command imports what it uses and nothing another command needs
+(``harness score`` no MuJoCo, ``harness --help`` not even numpy; benchmarks/startup.py).
 
 Exit codes: 0 success, 2 bad input (a HarnessError: the message says what to fix) or an
 output that cannot be written (OSError: read-only folder, full disk; one line naming the
@@ -25,14 +30,22 @@ SUBCOMMANDS = ("evaluate", "objects", "score", "plan", "shake", "scene", "run", 
 RENAMED = {"common": "common-grasp"}
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The ``harness`` parser. ``command`` None: every sub-command's parser in full (the
+    tests and the README check read them all); a sub-command's name: that one in full and
+    the others as their HELP line only, which is all ``harness COMMAND ...`` parses; ""
+    (``harness --help``, no or an unknown command): every one as its HELP line."""
     parser = argparse.ArgumentParser(
         prog="harness",
         description="Validate analytic four-fingertip grasps in MuJoCo: plan, score "
                     "(force closure, Ferrari-Canny epsilon), shake, sweep and report.")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for name in SUBCOMMANDS:  # harness/cli/common_grasp.py registers common-grasp
-        importlib.import_module(f"harness.cli.{name.replace('-', '_')}").register(sub)
+        module = importlib.import_module(f"harness.cli.{name.replace('-', '_')}")
+        if command is None or name == command:
+            module.register(sub)
+        else:  # never parsed: argv names another command (or none)
+            sub.add_parser(name, help=module.HELP, add_help=False)
     return parser
 
 
@@ -40,8 +53,8 @@ def main(argv: list[str] | None = None) -> int:
     import warnings
 
     from harness.core.errors import ConfigError, HarnessError, HarnessWarning
-    parser = build_parser()
     first = (sys.argv[1:] if argv is None else argv)[:1]
+    parser = build_parser(first[0] if first and first[0] in SUBCOMMANDS else "")
     if first and first[0] in RENAMED:
         _say(f"harness {first[0]}: error: the command is now `harness "
              f"{RENAMED[first[0]]}`")

@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import dataclasses
 
+HELP = ("find one grasp configuration common to a set of objects and validate it in "
+        "simulation")
 # (field, metavar, help): every scalar setting of the search, its default the field's.
 FLAGS = (
     ("mu", "MU", "Coulomb friction of the planning, scoring and simulation"),
@@ -39,8 +41,7 @@ def register(sub) -> None:
     from harness.planners.strategies import CONCURRENT_STRATEGIES
 
     default = {f.name: f.default for f in dataclasses.fields(CommonGraspConfig)}
-    p = sub.add_parser("common-grasp", help="find one grasp configuration common to a set "
-                                            "of objects and validate it in simulation",
+    p = sub.add_parser("common-grasp", help=HELP,
                        description="Common-grasp search (Sintov et al. 2013, OCOG) over the "
                                    "objects' feasible grasp sets (force closure, eps_l1 >= "
                                    "--q-min), validated by posing and shaking each "

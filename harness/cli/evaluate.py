@@ -9,13 +9,15 @@ from __future__ import annotations
 
 import sys
 
+HELP = "evaluate grasps on your own mesh files: plan, score, shake, report"
+
 
 def register(sub) -> None:
     from harness.cli.run import add_run_options
     from harness.experiment.evaluate import STRATEGIES, EvaluateOptions
     d = EvaluateOptions()
     p = sub.add_parser(
-        "evaluate", help="evaluate grasps on your own mesh files: plan, score, shake, report",
+        "evaluate", help=HELP,
         description="Every planner (uniform, near_cm, medial_point, random4sp) and the "
                     "random control on each object, planned on the collision surface (the "
                     "CoACD parts the simulation touches), scored with every metric, shaken "

@@ -3,12 +3,13 @@ mass properties of the objects a user names (a built-in, a model or a mesh file)
 
 from __future__ import annotations
 
+HELP = ("list built-in objects and shipped models (mass, extents, faces, rho, source), or "
+        "describe the objects named (mass, centre of mass, repairs)")
+
 
 def register(sub) -> None:
     from harness.geometry.objects import DEFAULT_DENSITY
-    p = sub.add_parser("objects", help="list built-in objects and shipped models (mass, "
-                                       "extents, faces, rho, source), or describe the "
-                                       "objects named (mass, centre of mass, repairs)")
+    p = sub.add_parser("objects", help=HELP)
     p.add_argument("objects", nargs="*", metavar="NAME|PATH",
                    help="built-ins, models or mesh files to describe in full (mass, volume, "
                         "centre of mass, bounds, watertight, repairs); none: list them all")

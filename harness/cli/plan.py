@@ -15,9 +15,11 @@ independent streams, derived as for the task of a sweep (harness.experiment.pipe
 
 from __future__ import annotations
 
-from harness.planners.strategies import ALL as STRATEGY_CHOICES
-from harness.planners.strategies import family, iterations_word
-
+HELP = "plan grasps (concurrent planner or Random4SP) -> CSV"
+# The strategies are imported where they are used, not here: importing a harness.planners
+# module runs the package (numpy, the planners), and every command imports this module for
+# HELP (harness.cli.app). STRATEGY_CHOICES (the registry's, harness.planners.strategies.ALL)
+# resolves on first use, through __getattr__ below.
 SAMPLE_METHOD_CHOICES = ("even", "facets", "random")
 SURFACE_CHOICES = ("mesh", "collision")
 # CLI flag -> PlanConfig field (None on the command line = the dataclass default).
@@ -27,6 +29,13 @@ _FIELDS = {"strategy": "strategy", "mu": "mu", "time_limit": "time_limit_s",
            "cone_edges": "cone_edges", "max_members": "max_members",
            "grasps_per_point": "grasps_per_point", "grasp_selection": "grasp_selection",
            "enumerate_limit": "enumerate_limit", "medial_retries": "medial_retries"}
+
+
+def __getattr__(name: str):
+    if name == "STRATEGY_CHOICES":
+        from harness.planners.strategies import ALL
+        return ALL
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def _config_module():
@@ -53,8 +62,9 @@ def _defaults() -> dict:
 
 
 def register(sub) -> None:
+    from harness.planners.strategies import ALL as STRATEGY_CHOICES
     d = _defaults()
-    p = sub.add_parser("plan", help="plan grasps (concurrent planner or Random4SP) -> CSV",
+    p = sub.add_parser("plan", help=HELP,
                        description="Plan four-fingertip grasps on an object's surface samples "
                                    "and write them as a grasp CSV (docs/formats.md). "
                                    "Defaults come from harness.planners.PlanConfig, "
@@ -229,6 +239,7 @@ def run(args) -> int:
 def budget_text(cfg) -> str:
     """The budget in words: '16 concurrent points, <= 500 grasps (32 per point), time cap
     60 s'."""
+    from harness.planners.strategies import family, iterations_word
     random = family(cfg.strategy) == "random"
     what = iterations_word(cfg.strategy)
     parts = [f"{cfg.max_iterations} {what}, time cap {cfg.time_limit_s:g} s"
@@ -242,6 +253,7 @@ def budget_text(cfg) -> str:
 
 def time_cap_line(stats: dict, cfg) -> str:
     """One line: the time limit stopped an iteration budget early, and what to change."""
+    from harness.planners.strategies import iterations_word
     what = iterations_word(cfg.strategy)
     return (f"the time limit (--time-limit {cfg.time_limit_s:g} s) stopped planning after "
             f"{stats.get('candidates', 0)} of {cfg.max_iterations} {what} "
@@ -280,6 +292,7 @@ _ORDER = ("candidates", "empty_points", "unspannable_points", "centres_tried", "
 
 def stat_lines(stats: dict, strategy: str) -> list[tuple[str, str, object]]:
     """(label, stats key, value) of the counters worth printing, in reading order."""
+    from harness.planners.strategies import family
     labels = _RANDOM_LABELS if family(strategy) == "random" else _CONCURRENT_LABELS
     labels = labels | _COMMON_LABELS
     return [(labels[k], k, stats[k]) for k in _ORDER if k in stats and k in labels]
@@ -287,6 +300,7 @@ def stat_lines(stats: dict, strategy: str) -> list[tuple[str, str, object]]:
 
 def empty_hint(stats: dict, cfg, n_samples: int) -> str:
     """One line: why a plan returned no grasps (from its counters) and what to change."""
+    from harness.planners.strategies import family, iterations_word
     stop = stats.get("stopped_by")
     cand = stats.get("candidates", 0)
     random = family(cfg.strategy) == "random"

@@ -6,9 +6,11 @@ from __future__ import annotations
 
 import sys
 
+HELP = "write report.md and plots for a results folder"
+
 
 def register(sub) -> None:
-    p = sub.add_parser("report", help="write report.md and plots for a results folder")
+    p = sub.add_parser("report", help=HELP)
     p.add_argument("dir", help="results folder of a sweep (results/<name>)")
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     p.set_defaults(handler=run)

@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import sys
 
+HELP = "run an experiment sweep from a TOML config"
+
 
 def add_run_options(p) -> None:
     """The options `harness run` and `harness evaluate` share (executor, folder, output)."""
@@ -28,7 +30,7 @@ def add_run_options(p) -> None:
 
 
 def register(sub) -> None:
-    p = sub.add_parser("run", help="run an experiment sweep from a TOML config",
+    p = sub.add_parser("run", help=HELP,
                        description="Tasks = object x strategy x mu x repetition; results in "
                                    "<sweep.output>/<sweep.name>/ (grasps.csv, trials.csv, "
                                    "summary.csv, report.md, plots).")

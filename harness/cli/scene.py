@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+HELP = ("export one grasp as a self-contained MuJoCo scene (open with python -m "
+        "mujoco.viewer --mjcf DIR/scene.xml)")
+
 
 def register(sub) -> None:
     from dataclasses import fields
@@ -10,8 +13,7 @@ def register(sub) -> None:
     from harness.sim.scene import SceneConfig
     scene_d = {f.name: f.default for f in fields(SceneConfig)}
     grip_d = {f.name: f.default for f in fields(HandConfig)}["grip_force_n"]
-    p = sub.add_parser("scene", help="export one grasp as a self-contained MuJoCo scene "
-                                     "(open with python -m mujoco.viewer --mjcf DIR/scene.xml)")
+    p = sub.add_parser("scene", help=HELP)
     p.add_argument("--object", required=True, help="built-in name or mesh path")
     p.add_argument("--grasps", required=True, help="grasp CSV")
     p.add_argument("--index", type=int, required=True, help="row of the grasp (0-based)")

@@ -17,11 +17,13 @@ _FLAGS = (("--mu", "mu", float, "Coulomb friction"),
            "and seed_key columns uses its task's scoring stream instead"))
 
 
+HELP = "score grasps: force closure, eps_l1, eps_linf, exact, robust, volume"
+
+
 def register(sub) -> None:
     from harness.analytic.metrics import METRICS, ScoreConfig
     d = ScoreConfig()
-    p = sub.add_parser("score", help="score grasps: force closure, eps_l1, eps_linf, exact, "
-                                     "robust, volume",
+    p = sub.add_parser("score", help=HELP,
                        description="Score four-contact grasps read from a CSV (--grasps) or "
                                    "drawn uniformly from the object's surface samples "
                                    "(--random N). Writes the grasp columns plus "

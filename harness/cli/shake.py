@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+HELP = ("shake grasps in MuJoCo: apply disturbance wrenches, write one trial row per grasp x "
+        "disturbance")
 # flag -> (config class name, field, help). Defaults are None and filled from the
 # dataclasses (SceneConfig / HandConfig / ShakeConfig are the only holders of the
 # defaults); --help prints them.
@@ -53,8 +55,7 @@ def register(sub) -> None:
     from harness.sim import controllers, hand, profiles, protocol
     defaults = _defaults()
     scene_d, shake_d = defaults["scene"], defaults["shake"]
-    p = sub.add_parser("shake", help="shake grasps in MuJoCo: apply disturbance wrenches, "
-                                     "write one trial row per grasp x disturbance")
+    p = sub.add_parser("shake", help=HELP)
     p.add_argument("--object", required=True, help="built-in name or mesh path")
     p.add_argument("--grasps", required=True, help="grasp CSV (harness plan output)")
     p.add_argument("--out", required=True, help="trial CSV to write")
