@@ -55,13 +55,14 @@ def _plan_config():
 
 def _planned_fc(obj, count: int):
     """The first ``count`` planner grasps with eps_L1 >= 0.02 (deterministic)."""
-    from harness.analytic.metrics import score_grasps
+    from harness.analytic.metrics import ScoreConfig, score_grasps
     from harness.core.grasps import GraspSet
     from harness.planners import plan_grasps
     cfg = _plan_config()
     ss = obj.surface_samples(cfg.samples, cfg.sample_method, 0)
     gs = plan_grasps(obj, ss, cfg, np.random.default_rng(0))
-    sc = score_grasps(gs.points, gs.normals, obj.center_mass, obj.rho, mu=0.5, linf=False)
+    sc = score_grasps(gs.points, gs.normals, obj.center_mass, obj.rho,
+                      ScoreConfig(mu=0.5, metrics=("l1", "volume")))
     keep = np.flatnonzero(sc.force_closure & (sc.eps_l1 >= 0.02))[:count]
     return GraspSet(gs.indices[keep], gs.points[keep], gs.normals[keep], object=obj.name,
                     grasp_ids=gs.grasp_ids[keep])

@@ -34,10 +34,21 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from harness.analytic import metric_registry as registry
 from harness.analytic.hull import FC_TOL, inradius, qhull
 from harness.analytic.linf import LINF_TOL, LinfRefiner, simplex_start
+from harness.analytic.metric_registry import (
+    FLAG,
+    PROBABILITY,
+    SCORE,
+    Column,
+    Metric,
+    MetricBatch,
+    register_metric,
+)
 from harness.analytic.soft_finger import DEFAULT_TORSION_M
 from harness.analytic.wrench import primitive_wrenches
+from harness.core import defaults, validate
 from harness.core.errors import ConfigError
 
 DUPLICATE_TOL = 1e-9  # contacts closer than this * rho are the same contact
@@ -54,11 +65,87 @@ EXACT_ROUNDS = 400  # refinement rounds for the circular-cone epsilon (lower bou
 REASONS = ("force_closure", "not_force_closure", "rank_deficient", "duplicate_contacts",
            "non_finite", "qhull_error")
 
-#: metric names for ScoreConfig.metrics / ``harness score --metrics``; "l1" (force closure
-#: and eps_l1) is always computed, everything else depends on it
-METRICS = ("l1", "linf", "volume", "exact", "linf_exact", "robust", "l1_soft")
+# ---------------------------------------------------------------------------------------
+# the built-in metrics (harness.analytic.metric_registry), in the order of their columns
+# ---------------------------------------------------------------------------------------
+def _robust(b: MetricBatch) -> dict[str, np.ndarray]:
+    """eps_robust, p_fc, (G,) each: mean eps_l1 and FC fraction of K perturbed copies."""
+    from harness.analytic.robust import copy_wrenches, perturbed_copies
+    pts, nrm, com, rho, cfg, keys = b.points, b.normals, b.com, b.rho, b.config, b.keys
+    g, k = len(pts), int(cfg.robust_samples)
+    if keys is None:
+        keys = np.arange(g)
+    keys = np.asarray(keys, dtype=np.int64).reshape(-1)
+    if len(keys) != g or (keys < 0).any():
+        raise ConfigError(f"grasp_keys must be {g} non-negative integers, got {len(keys)}")
+    if g == 0:
+        return {"eps_robust": np.zeros(0), "p_fc": np.zeros(0)}
+    p, n, c, mu = perturbed_copies(pts, nrm, com, cfg.mu, keys, k, cfg.seed,
+                                   cfg.sigma_contact_m, cfg.sigma_normal_deg, cfg.sigma_mu,
+                                   cfg.sigma_com_m)
+    m = int(cfg.cone_edges)
+    w = copy_wrenches(p, n, c, mu, rho, m)
+    reason = _reasons(w, p, n, rho, np.full(len(w), "", dtype=object))
+    eps = np.zeros(len(w))
+    for j in np.flatnonzero(reason == ""):
+        eps[j] = _hull_epsilon(w[j], False)[0]
+    eps = eps.reshape(g, k)
+    return {"eps_robust": eps.mean(axis=1), "p_fc": (eps > FC_TOL).mean(axis=1)}
+
+
+def _soft(b: MetricBatch) -> dict[str, np.ndarray]:
+    """(G,) eps_l1_soft: the soft-finger epsilon (harness.analytic.soft_finger, equator and
+    poles), 0 for the grasps the point metric calls non-finite or duplicate (its
+    conventions), and fc_soft. Point-FC grasps are soft-FC, and a grasp the screen
+    separates from the origin (a certificate) needs no hull, so qhull runs on the rest."""
+    from harness.analytic.soft_finger import soft_epsilon_l1, soft_finger_wrenches
+    pts, nrm, com, rho, cfg, reason = b.points, b.normals, b.com, b.rho, b.config, b.reason
+    out = np.zeros(len(pts))
+    todo = np.flatnonzero((reason != "non_finite") & (reason != "duplicate_contacts"))
+    if not len(todo):
+        return {"eps_l1_soft": out, "fc_soft": out > FC_TOL}
+    w = soft_finger_wrenches(pts[todo], nrm[todo], com, rho, cfg.mu, cfg.torsion_m,
+                             int(cfg.cone_edges))
+    sep = _separated(w)
+    rest = np.flatnonzero(~sep)
+    sep[rest] = _separated_exactly(w[rest])[0]
+    left = todo[~sep]
+    if len(left):
+        out[left] = soft_epsilon_l1(pts[left], nrm[left], com, rho, cfg.mu, cfg.torsion_m,
+                                    int(cfg.cone_edges))
+    return {"eps_l1_soft": out, "fc_soft": out > FC_TOL}
+
+
+# l1 ... linf_exact: computed together in one pass over the L1 hulls (_score); a column's
+# rank is its place among the report's predictors
+for _metric in (
+    Metric("l1", (Column("force_closure", "FC", FLAG, 0), Column("eps_l1", "ε_L1", SCORE, 2)),
+           needs=(), default=True,
+           legend="FC = force_closure and ε_L1 / ε_Linf = eps_l1 / eps_linf with 8-edge cones"),
+    Metric("linf", (Column("eps_linf", "ε_Linf", SCORE, 4),), default=True),  # legend: l1's
+    Metric("volume", (Column("volume", "GWS volume", SCORE, 7),), default=True,
+           legend="GWS volume = volume"),
+    Metric("exact", (Column("eps_l1_exact", "exact ε_L1", SCORE, 3),
+                     Column("fc_exact", "FC (circular)", FLAG, 1)),
+           legend="FC (circular) = fc_exact and exact ε_L1 = eps_l1_exact with circular cones"),
+    Metric("linf_exact", (Column("eps_linf_exact"),)),  # written, not ranked as a predictor
+    Metric("robust", (Column("eps_robust", "robust ε_L1", SCORE, 5),
+                      Column("p_fc", "P(FC)", PROBABILITY, 6)), compute=_robust,
+           legend="robust ε_L1 = eps_robust and P(FC) = p_fc (their FC fraction over "
+                  "perturbed copies)"),
+    Metric("l1_soft", (Column("eps_l1_soft", "soft ε_L1", SCORE, 9),
+                       Column("fc_soft", "FC (soft)", FLAG, 8)), compute=_soft,
+           parameters=("torsion_m",),
+           legend="FC (soft) = fc_soft and soft ε_L1 = eps_l1_soft with soft-finger contacts "
+                  "(torsion about the normals, when computed)"),
+):
+    register_metric(_metric)
+
+#: metric names for ScoreConfig.metrics / ``harness score --metrics`` (the registry's, in
+#: its order, following registrations); "l1" (force closure and eps_l1) is always computed
+METRICS = registry.View(registry.names)
 #: the default: what is fast (benchmarks/metrics.py); exact and robust are opt-in
-DEFAULT_METRICS = ("l1", "linf", "volume")
+DEFAULT_METRICS = registry.default_names()
 
 
 @dataclass(frozen=True)
@@ -70,8 +157,8 @@ class ScoreConfig:
     centre-of-mass offset are this harness's choices, stated there.
     """
 
-    mu: float = 0.5  # Coulomb friction (Borst 2003)
-    cone_edges: int = 8  # linearised cone edges m (inscribed polygon)
+    mu: float = defaults.MU  # Coulomb friction (Borst 2003; harness.core.defaults)
+    cone_edges: int = defaults.CONE_EDGES  # linearised cone edges m (inscribed polygon)
     metrics: tuple[str, ...] = DEFAULT_METRICS
     robust_samples: int = 25  # K perturbed copies per grasp
     sigma_contact_m: float = 0.005  # tangential contact displacement, per axis
@@ -84,32 +171,22 @@ class ScoreConfig:
     torsion_m: float = DEFAULT_TORSION_M
 
     def __post_init__(self) -> None:
-        if not (np.isfinite(self.mu) and self.mu >= 0):
-            raise ConfigError(f"mu = {self.mu} is out of range; allowed [0, inf)")
-        if isinstance(self.cone_edges, bool) or int(self.cone_edges) != self.cone_edges \
-                or self.cone_edges < 3:
-            raise ConfigError(f"cone_edges = {self.cone_edges} is out of range; allowed "
-                              "integers >= 3")
+        validate.real(self, "mu", 0.0)
+        validate.integer(self, "cone_edges", 3)
         names = (self.metrics,) if isinstance(self.metrics, str) else tuple(self.metrics)
         names = tuple(str(m).strip().lower() for m in names)
-        bad = [m for m in names if m not in METRICS]
+        known = registry.names()
+        bad = [m for m in names if m not in known]
         if bad:
-            raise ConfigError(f"metrics = {list(self.metrics)} has unknown {bad}; allowed "
-                              f"{list(METRICS)}")
-        object.__setattr__(self, "metrics", ("l1",) + tuple(m for m in METRICS[1:]
-                                                            if m in names))
-        if int(self.robust_samples) != self.robust_samples or self.robust_samples < 1:
-            raise ConfigError(f"robust_samples = {self.robust_samples} is out of range; "
-                              "allowed integers >= 1")
+            raise ConfigError(f"metrics = {list(self.metrics)} has unknown {bad}; "
+                              f"{validate.suggest(bad[0], known)}allowed {list(known)}")
+        # l1 first, then the rest in the registry's order with what they need
+        object.__setattr__(self, "metrics", registry.with_needs(("l1",) + names))
+        validate.integer(self, "robust_samples", 1)
         for name in ("sigma_contact_m", "sigma_normal_deg", "sigma_mu", "sigma_com_m"):
-            v = getattr(self, name)
-            if not (np.isfinite(v) and v >= 0):
-                raise ConfigError(f"{name} = {v} is out of range; allowed [0, inf)")
-        if int(self.seed) != self.seed or self.seed < 0:
-            raise ConfigError(f"seed = {self.seed} is out of range; allowed integers >= 0")
-        if not (np.isfinite(self.torsion_m) and 0 <= self.torsion_m <= 0.1):
-            raise ConfigError(f"torsion_m = {self.torsion_m} is out of range; allowed "
-                              "[0, 0.1] m (the scene's torsion_m, e.g. 0.001)")
+            validate.real(self, name, 0.0)
+        validate.integer(self, "seed", 0)
+        validate.real(self, "torsion_m", 0.0, 0.1)  # m; the scene's torsion_m, e.g. 0.001
 
     def wants(self, metric: str) -> bool:
         return metric in self.metrics
@@ -117,41 +194,42 @@ class ScoreConfig:
 
 @dataclass(frozen=True, eq=False)
 class GraspScores:
-    """Scores of G grasps; every array has shape (G,). Metrics not computed are None and
-    absent from :meth:`to_columns`."""
+    """Scores of G grasps: each metric column, shape (G,), in ``columns`` and as an
+    attribute (``scores.eps_l1``, ``scores.p_fc``); a registered column or parameter whose
+    metric was not computed reads None and is absent from :meth:`to_columns`."""
 
-    force_closure: np.ndarray  # bool
-    eps_l1: np.ndarray  # dimensionless (torques scaled by rho)
-    eps_linf: np.ndarray | None
-    volume: np.ndarray | None  # volume of the L1 GWS (6-D, dimensionless)
+    columns: dict[str, np.ndarray]  # force_closure (bool), eps_l1 and the computed metrics'
     reason: np.ndarray  # str, one of REASONS
     mu: float
     cone_edges: int
-    eps_l1_exact: np.ndarray | None = None
-    fc_exact: np.ndarray | None = None
-    eps_linf_exact: np.ndarray | None = None
-    eps_robust: np.ndarray | None = None
-    p_fc: np.ndarray | None = None
     config: ScoreConfig | None = field(default=None, repr=False)
-    eps_l1_soft: np.ndarray | None = None
-    fc_soft: np.ndarray | None = None
-    torsion_m: float | None = None  # the soft metrics' coefficient (m), when computed
+    parameters: dict[str, float] = field(default_factory=dict)  # torsion_m with l1_soft
+
+    def __getattr__(self, name: str):
+        d = self.__dict__  # (only names that are not fields get here)
+        if name.startswith("__") or "columns" not in d:
+            raise AttributeError(name)
+        if name in d["columns"]:
+            return d["columns"][name]
+        if name in d["parameters"]:
+            return d["parameters"][name]
+        if any(name in m.column_names or name in m.parameters
+               for m in registry.REGISTRY.values()):
+            return None
+        raise AttributeError(f"GraspScores has no metric column {name!r}")
 
     def __len__(self) -> int:
-        return len(self.force_closure)
+        return len(self.columns["force_closure"])
 
     def to_columns(self) -> dict[str, np.ndarray]:
-        """Columns for the grasp table (docs/metrics.md; docs/formats.md, "Grasp table")."""
+        """Columns for the grasp table, in the registry's order, then cone_edges, mu, the
+        metrics' parameters and reason (docs/metrics.md; docs/formats.md, "Grasp table")."""
         g = len(self)
-        cols = {"force_closure": self.force_closure, "eps_l1": self.eps_l1}
-        for name in ("eps_linf", "volume", "eps_l1_exact", "fc_exact", "eps_linf_exact",
-                     "eps_robust", "p_fc", "eps_l1_soft", "fc_soft"):
-            v = getattr(self, name)
-            if v is not None:
-                cols[name] = v
+        spec = registry.REGISTRY.values()
+        cols = {c: self.columns[c] for m in spec for c in m.column_names if c in self.columns}
         cols.update({"cone_edges": np.full(g, self.cone_edges), "mu": np.full(g, self.mu)})
-        if self.eps_l1_soft is not None:
-            cols["torsion_m"] = np.full(g, self.torsion_m)
+        cols.update({p: np.full(g, self.parameters[p]) for m in spec for p in m.parameters
+                     if p in self.parameters})
         cols["reason"] = self.reason
         return cols
 
@@ -160,79 +238,62 @@ class GraspScores:
 # public batched API
 # ---------------------------------------------------------------------------------------
 def score_grasps(points, normals, com, rho: float, config: ScoreConfig | None = None,
-                 grasp_keys=None, *, mu: float | None = None, cone_edges: int | None = None,
-                 linf: bool | None = None,
+                 grasp_keys=None, *,
                  progress: Callable[[int, int], None] | None = None) -> GraspScores:
     """Score G grasps with the metrics ``config.metrics`` (default ScoreConfig()).
 
     points, normals: (G, 4, 3) contact points (m, object frame) and outward unit normals.
     com: (3,) wrench reference point (centre of mass); rho: torque scale (m).
+    config: a ScoreConfig (``ScoreConfig(mu=..., cone_edges=..., metrics=...)``).
     grasp_keys: (G,) non-negative ints seeding each grasp's robust copies (default
     0..G-1; pass stable ids, e.g. grasp_id, so values do not depend on the batch).
-    mu / cone_edges / linf: the older keyword form (``linf=False`` drops eps_linf);
-    they override ``config``. progress(done, total) is called during the per-grasp work.
+    progress(done, total) is called during the per-grasp work.
     """
     if config is not None and not isinstance(config, ScoreConfig):
-        # older positional form score_grasps(p, n, c, rho, mu[, cone_edges])
-        mu = float(config) if mu is None else mu
-        if grasp_keys is not None and np.ndim(grasp_keys) == 0:
-            cone_edges = int(grasp_keys) if cone_edges is None else cone_edges
-            grasp_keys = None
-        config = None
-    cfg = config or ScoreConfig()
-    over = {}
-    if mu is not None:
-        over["mu"] = float(mu)
-    if cone_edges is not None:
-        over["cone_edges"] = int(cone_edges)
-    if linf is not None:
-        over["metrics"] = tuple(m for m in cfg.metrics if m != "linf") + (("linf",)
-                                                                         if linf else ())
-    if over:
-        import dataclasses
-        cfg = dataclasses.replace(cfg, **over)
-    return _score(points, normals, com, float(rho), cfg, grasp_keys, progress)
+        raise TypeError(f"score_grasps(points, normals, com, rho, config): config must be a "
+                        f"ScoreConfig (ScoreConfig(mu=..., cone_edges=...)), got "
+                        f"{type(config).__name__}")
+    return _score(points, normals, com, float(rho), config or ScoreConfig(), grasp_keys,
+                  progress)
 
 
-def force_closure(points, normals, com, rho: float, mu: float = 0.5,
-                  cone_edges: int = 8) -> np.ndarray:
+def force_closure(points, normals, com, rho: float, mu: float = defaults.MU,
+                  cone_edges: int = defaults.CONE_EDGES) -> np.ndarray:
     """(G,) bool: the origin strictly inside the GWS (eps_l1 > FC_TOL)."""
     return _only(points, normals, com, rho, mu, cone_edges, ("l1",)).force_closure
 
 
-def epsilon_l1(points, normals, com, rho: float, mu: float = 0.5,
-               cone_edges: int = 8) -> np.ndarray:
+def epsilon_l1(points, normals, com, rho: float, mu: float = defaults.MU,
+               cone_edges: int = defaults.CONE_EDGES) -> np.ndarray:
     """(G,) Ferrari-Canny epsilon of the L1 GWS (sum of normal forces <= 1)."""
     return _only(points, normals, com, rho, mu, cone_edges, ("l1",)).eps_l1
 
 
-def epsilon_linf(points, normals, com, rho: float, mu: float = 0.5,
-                 cone_edges: int = 8) -> np.ndarray:
+def epsilon_linf(points, normals, com, rho: float, mu: float = defaults.MU,
+                 cone_edges: int = defaults.CONE_EDGES) -> np.ndarray:
     """(G,) Ferrari-Canny epsilon of the Linf GWS (each normal force <= 1)."""
     return _only(points, normals, com, rho, mu, cone_edges, ("l1", "linf")).eps_linf
 
 
-def gws_volume(points, normals, com, rho: float, mu: float = 0.5,
-               cone_edges: int = 8) -> np.ndarray:
+def gws_volume(points, normals, com, rho: float, mu: float = defaults.MU,
+               cone_edges: int = defaults.CONE_EDGES) -> np.ndarray:
     """(G,) volume of the L1 GWS (0 when not force closure)."""
     return _only(points, normals, com, rho, mu, cone_edges, ("l1", "volume")).volume
 
 
-def epsilon_l1_exact(points, normals, com, rho: float, mu: float = 0.5) -> np.ndarray:
+def epsilon_l1_exact(points, normals, com, rho: float, mu: float = defaults.MU) -> np.ndarray:
     """(G,) epsilon of the L1 GWS with *circular* friction cones (no linearisation), for
     every grasp, also those in force closure only with circular cones (docs/metrics.md;
     certified to harness.analytic.exact.EXACT_TOL relative)."""
-    return _only(points, normals, com, rho, mu, 8, ("l1", "exact")).eps_l1_exact
+    return _only(points, normals, com, rho, mu, defaults.CONE_EDGES, ("l1", "exact")).eps_l1_exact
 
 
-def score_grasp_set(obj, grasps, config: ScoreConfig | None = None, progress=None,
-                    **legacy) -> GraspScores:
+def score_grasp_set(obj, grasps, config: ScoreConfig | None = None,
+                    progress=None) -> GraspScores:
     """Score a GraspSet on its ObjectModel (com and rho from the object; the grasps' ids
     seed the robust copies)."""
-    if config is not None and not isinstance(config, ScoreConfig):
-        legacy["mu"], config = float(config), None
     return score_grasps(grasps.points, grasps.normals, obj.center_mass, obj.rho, config,
-                        grasps.grasp_ids, progress=progress, **legacy)
+                        grasps.grasp_ids, progress=progress)
 
 
 def _only(points, normals, com, rho, mu, m, metrics) -> GraspScores:
@@ -342,37 +403,33 @@ def _score(points, normals, com, rho, cfg: ScoreConfig, keys, progress) -> Grasp
         e_ex[e_ex <= FC_TOL] = 0.0
         if e_ex_inf is not None:
             e_ex_inf[e_ex <= FC_TOL] = 0.0
-    robust = _robust(pts, nrm, com, rho, cfg, keys) if cfg.wants("robust") else (None, None)
-    soft = _soft(pts, nrm, com, rho, cfg, reason) if cfg.wants("l1_soft") else None
-    return GraspScores(fc, eps, e_inf, vol, reason.astype(str), float(cfg.mu), m,
-                       eps_l1_exact=e_ex if cfg.wants("exact") else None,
-                       fc_exact=(e_ex > FC_TOL) if cfg.wants("exact") else None,
-                       eps_linf_exact=e_ex_inf, eps_robust=robust[0], p_fc=robust[1],
-                       config=cfg, eps_l1_soft=soft,
-                       fc_soft=None if soft is None else soft > FC_TOL,
-                       torsion_m=float(cfg.torsion_m) if soft is not None else None)
+    l1_pass = {"force_closure": fc, "eps_l1": eps, "eps_linf": e_inf, "volume": vol,
+               "eps_l1_exact": e_ex if cfg.wants("exact") else None,
+               "fc_exact": (e_ex > FC_TOL) if cfg.wants("exact") else None,
+               "eps_linf_exact": e_ex_inf}
+    cols = {k: v for k, v in l1_pass.items() if v is not None}
+    _compute_rest(MetricBatch(pts, nrm, com, rho, cfg, keys, reason, cols))
+    params = {p: float(getattr(cfg, p)) for name in cfg.metrics
+              for p in registry.REGISTRY[name].parameters}
+    return GraspScores(cols, reason.astype(str), float(cfg.mu), m, config=cfg,
+                       parameters=params)
 
 
-def _soft(pts, nrm, com, rho, cfg: ScoreConfig, reason) -> np.ndarray:
-    """(G,) eps_l1_soft: the soft-finger epsilon (harness.analytic.soft_finger, equator and
-    poles), 0 for the grasps the point metric calls non-finite or duplicate (its
-    conventions). Point-FC grasps are soft-FC, and a grasp the screen separates from the
-    origin (a certificate) needs no hull, so qhull runs on the rest only."""
-    from harness.analytic.soft_finger import soft_epsilon_l1, soft_finger_wrenches
-    out = np.zeros(len(pts))
-    todo = np.flatnonzero((reason != "non_finite") & (reason != "duplicate_contacts"))
-    if not len(todo):
-        return out
-    w = soft_finger_wrenches(pts[todo], nrm[todo], com, rho, cfg.mu, cfg.torsion_m,
-                             int(cfg.cone_edges))
-    sep = _separated(w)
-    rest = np.flatnonzero(~sep)
-    sep[rest] = _separated_exactly(w[rest])[0]
-    left = todo[~sep]
-    if len(left):
-        out[left] = soft_epsilon_l1(pts[left], nrm[left], com, rho, cfg.mu, cfg.torsion_m,
-                                    int(cfg.cone_edges))
-    return out
+def _compute_rest(batch: MetricBatch) -> None:
+    """Add to ``batch.columns`` the columns of the selected metrics that have a function of
+    their own (robust, l1_soft, a registered one): each called once on the whole batch,
+    in the registry's order, so a metric sees the columns of those before it."""
+    g = len(batch.points)
+    for name in batch.config.metrics:
+        metric = registry.REGISTRY[name]
+        if metric.compute is None:
+            continue
+        out = metric.compute(batch)
+        if set(out) != set(metric.column_names) or \
+                any(np.shape(v) != (g,) for v in out.values()):
+            raise ValueError(f"metric {name!r} returned {sorted(out)}; it must return "
+                             f"{list(metric.column_names)}, each of shape ({g},)")
+        batch.columns.update(out)
 
 
 def _circular_candidates(pts, nrm, com, rho, mu, m, reason) -> np.ndarray:
@@ -386,32 +443,8 @@ def _circular_candidates(pts, nrm, com, rho, mu, m, reason) -> np.ndarray:
     return circ_cand
 
 
-def _robust(pts, nrm, com, rho, cfg: ScoreConfig, keys):
-    """(eps_robust, p_fc), (G,) each: mean eps_l1 and FC fraction of K perturbed copies."""
-    from harness.analytic.robust import copy_wrenches, perturbed_copies
-    g, k = len(pts), int(cfg.robust_samples)
-    if keys is None:
-        keys = np.arange(g)
-    keys = np.asarray(keys, dtype=np.int64).reshape(-1)
-    if len(keys) != g or (keys < 0).any():
-        raise ConfigError(f"grasp_keys must be {g} non-negative integers, got {len(keys)}")
-    if g == 0:
-        return np.zeros(0), np.zeros(0)
-    p, n, c, mu = perturbed_copies(pts, nrm, com, cfg.mu, keys, k, cfg.seed,
-                                   cfg.sigma_contact_m, cfg.sigma_normal_deg, cfg.sigma_mu,
-                                   cfg.sigma_com_m)
-    m = int(cfg.cone_edges)
-    w = copy_wrenches(p, n, c, mu, rho, m)
-    reason = _reasons(w, p, n, rho, np.full(len(w), "", dtype=object))
-    eps = np.zeros(len(w))
-    for j in np.flatnonzero(reason == ""):
-        eps[j] = _hull_epsilon(w[j], False)[0]
-    eps = eps.reshape(g, k)
-    return eps.mean(axis=1), (eps > FC_TOL).mean(axis=1)
-
-
-def epsilon_l1_qhull_loop(points, normals, com, rho: float, mu: float = 0.5,
-                          cone_edges: int = 8) -> np.ndarray:
+def epsilon_l1_qhull_loop(points, normals, com, rho: float, mu: float = defaults.MU,
+                          cone_edges: int = defaults.CONE_EDGES) -> np.ndarray:
     """(G,) eps_l1 the plain way: one scipy ConvexHull per grasp, no screen, defaults
     (joggled on a qhull error). The reference the batched path is tested and
     benchmarked against (benchmarks/metrics.py)."""

@@ -11,6 +11,7 @@ from scipy.spatial.transform import Rotation
 
 from harness.analytic.friction import cone_edges, tangent_frames
 from harness.analytic.metrics import (
+    ScoreConfig,
     _separated,
     _separated_exactly,
     epsilon_l1_exact,
@@ -23,6 +24,7 @@ from harness.core.testing import assert_arrays_close, assert_finite
 from harness.geometry.loading import load_object
 
 BOX = (0.10, 0.06, 0.04)
+NO_LINF = ("l1", "volume")  # the default metrics without eps_linf
 
 
 @pytest.fixture(scope="module")
@@ -74,7 +76,7 @@ def test_cone_edges_have_unit_normal_component_and_friction_ratio(rng):
 # ---- known cases ------------------------------------------------------------------------
 def test_box_two_opposing_pairs_is_force_closure(box):
     p, n = box_two_pairs()
-    s = score_grasps(p, n, box.center_mass, box.rho, mu=0.5)
+    s = score_grasps(p, n, box.center_mass, box.rho, ScoreConfig(mu=0.5))
     assert s.force_closure[0] and s.reason[0] == "force_closure"
     assert s.eps_l1[0] > 0.05 and s.volume[0] > 0
     assert_finite(s.eps_l1, s.eps_linf, s.volume)
@@ -86,7 +88,7 @@ def test_four_contacts_on_one_face_are_never_force_closure(box, mu, rng):
     yz = rng.uniform(-0.015, 0.015, size=(20, 4, 2))
     p = np.concatenate([np.full((20, 4, 1), hx), yz], axis=2)
     n = np.broadcast_to([1.0, 0, 0], p.shape)
-    s = score_grasps(p, n, box.center_mass, box.rho, mu)
+    s = score_grasps(p, n, box.center_mass, box.rho, ScoreConfig(mu=mu))
     assert not s.force_closure.any()
     assert (s.eps_l1 == 0).all() and (s.eps_linf == 0).all() and (s.volume == 0).all()
 
@@ -94,9 +96,10 @@ def test_four_contacts_on_one_face_are_never_force_closure(box, mu, rng):
 @pytest.mark.parametrize("mu", [0.0, 1e-9])
 def test_frictionless_four_contacts_cannot_be_force_closure(box, sphere, mu, rng):
     p, n = box_two_pairs()
-    assert not score_grasps(p, n, box.center_mass, box.rho, mu).force_closure[0]
+    assert not score_grasps(p, n, box.center_mass, box.rho,
+                        ScoreConfig(mu=mu)).force_closure[0]
     p, n = random_grasps(sphere, 200, rng)
-    s = score_grasps(p, n, sphere.center_mass, sphere.rho, mu)
+    s = score_grasps(p, n, sphere.center_mass, sphere.rho, ScoreConfig(mu=mu))
     assert not s.force_closure.any()
     assert set(s.reason) <= {"not_force_closure", "rank_deficient", "qhull_error"}
 
@@ -108,7 +111,7 @@ def test_degenerate_inputs_get_reasons_not_exceptions(box):
     p[1, 1] = p[1, 0]  # repeated contact
     p[2, 0, 0] = np.nan  # NaN point
     n[3, 2] = 0.0  # zero normal
-    s = score_grasps(p, n, box.center_mass, box.rho, 0.5)
+    s = score_grasps(p, n, box.center_mass, box.rho, ScoreConfig(mu=0.5))
     assert list(s.reason) == ["force_closure", "duplicate_contacts", "non_finite", "non_finite"]
     assert s.force_closure.tolist() == [True, False, False, False]
     assert_finite(s.eps_l1, s.eps_linf, s.volume)
@@ -125,7 +128,7 @@ def test_empty_batch(box):
 def test_batched_scoring_equals_plain_qhull_loop(name, rng):
     obj = load_object(name)
     p, n = random_grasps(obj, 150, rng)
-    s = score_grasps(p, n, obj.center_mass, obj.rho, 0.5, linf=False)
+    s = score_grasps(p, n, obj.center_mass, obj.rho, ScoreConfig(mu=0.5, metrics=NO_LINF))
     ref = epsilon_l1_qhull_loop(p, n, obj.center_mass, obj.rho, 0.5)
     assert_arrays_close(s.eps_l1, ref, atol=1e-9)
     assert (s.force_closure == (ref > 0)).all()
@@ -170,10 +173,11 @@ def test_nnls_screen_rejects_four_contacts_on_one_face(box, rng):
 def test_rigid_motion_invariance(sphere, box, rng):
     for obj in (sphere, box):
         p, n = random_grasps(obj, 25, rng)
-        ref = score_grasps(p, n, obj.center_mass, obj.rho, 0.5)
+        ref = score_grasps(p, n, obj.center_mass, obj.rho, ScoreConfig(mu=0.5))
         R = Rotation.from_rotvec(rng.normal(size=3)).as_matrix()
         t = rng.normal(size=3)
-        s = score_grasps(p @ R.T + t, n @ R.T, R @ obj.center_mass + t, obj.rho, 0.5)
+        s = score_grasps(p @ R.T + t, n @ R.T, R @ obj.center_mass + t, obj.rho,
+                         ScoreConfig(mu=0.5))
         assert (s.force_closure == ref.force_closure).all()
         assert_arrays_close(s.eps_l1, ref.eps_l1, atol=1e-9)
         assert_arrays_close(s.volume, ref.volume, rtol=1e-6, atol=1e-12)
@@ -184,8 +188,9 @@ def test_rigid_motion_invariance(sphere, box, rng):
 @pytest.mark.parametrize("scale", [0.01, 3.0, 100.0])
 def test_uniform_scaling_invariance(box, scale, rng):
     p, n = random_grasps(box, 60, rng)
-    ref = score_grasps(p, n, box.center_mass, box.rho, 0.5)
-    s = score_grasps(p * scale, n, box.center_mass * scale, box.rho * scale, 0.5)
+    ref = score_grasps(p, n, box.center_mass, box.rho, ScoreConfig(mu=0.5))
+    s = score_grasps(p * scale, n, box.center_mass * scale, box.rho * scale,
+                     ScoreConfig(mu=0.5))
     assert (s.force_closure == ref.force_closure).all()
     assert_arrays_close(s.eps_l1, ref.eps_l1, atol=1e-9)
 
@@ -193,8 +198,8 @@ def test_uniform_scaling_invariance(box, scale, rng):
 def test_scaling_through_load_object(rng):
     a, b = load_object("cylinder"), load_object("cylinder", scale=2.5)
     pa, na = random_grasps(a, 50, rng)
-    sa = score_grasps(pa, na, a.center_mass, a.rho, 0.5)
-    sb = score_grasps(pa * 2.5, na, b.center_mass, b.rho, 0.5)
+    sa = score_grasps(pa, na, a.center_mass, a.rho, ScoreConfig(mu=0.5))
+    sb = score_grasps(pa * 2.5, na, b.center_mass, b.rho, ScoreConfig(mu=0.5))
     assert_arrays_close(sb.eps_l1, sa.eps_l1, atol=1e-9)
 
 
@@ -203,16 +208,17 @@ def test_scaling_through_load_object(rng):
 def test_contact_order_does_not_matter(perm, seed):
     obj = load_object("box")
     p, n = random_grasps(obj, 5, np.random.default_rng(seed))
-    a = score_grasps(p, n, obj.center_mass, obj.rho, 0.5, linf=False)
-    b = score_grasps(p[:, list(perm)], n[:, list(perm)], obj.center_mass, obj.rho, 0.5,
-                     linf=False)
+    cfg = ScoreConfig(mu=0.5, metrics=NO_LINF)
+    a = score_grasps(p, n, obj.center_mass, obj.rho, cfg)
+    b = score_grasps(p[:, list(perm)], n[:, list(perm)], obj.center_mass, obj.rho, cfg)
     assert_arrays_close(a.eps_l1, b.eps_l1, atol=1e-9)
 
 
 # ---- monotonicity -------------------------------------------------------------------------
 def test_eps_non_decreasing_in_mu(sphere, rng):
     p, n = random_grasps(sphere, 80, rng)
-    eps = np.array([score_grasps(p, n, sphere.center_mass, sphere.rho, mu, linf=False).eps_l1
+    eps = np.array([score_grasps(p, n, sphere.center_mass, sphere.rho,
+                                 ScoreConfig(mu=mu, metrics=NO_LINF)).eps_l1
                     for mu in (0.1, 0.2, 0.35, 0.5, 0.8, 1.2)])
     assert_finite(eps)
     assert (np.diff(eps, axis=0) >= -1e-12).all()
@@ -221,7 +227,8 @@ def test_eps_non_decreasing_in_mu(sphere, rng):
 
 def test_more_cone_edges_converge_from_below_to_the_circular_cone(box, rng):
     p, n = fc_random_grasps(box, 6, rng)
-    eps = np.array([score_grasps(p, n, box.center_mass, box.rho, 0.5, m, linf=False).eps_l1
+    eps = np.array([score_grasps(p, n, box.center_mass, box.rho,
+                                 ScoreConfig(mu=0.5, cone_edges=m, metrics=NO_LINF)).eps_l1
                     for m in (4, 8, 16, 32)])
     exact = epsilon_l1_exact(p, n, box.center_mass, box.rho, 0.5)
     assert_finite(eps, exact)
@@ -238,7 +245,7 @@ def test_more_cone_edges_converge_from_below_to_the_circular_cone(box, rng):
 
 def test_eps_linf_at_least_eps_l1(sphere, rng):
     p, n = fc_random_grasps(sphere, 15, rng)
-    s = score_grasps(p, n, sphere.center_mass, sphere.rho, 0.5)
+    s = score_grasps(p, n, sphere.center_mass, sphere.rho, ScoreConfig(mu=0.5))
     assert_finite(s.eps_linf)
     assert (s.eps_linf >= s.eps_l1 - 1e-12).all()
     assert (s.eps_linf <= 4 * s.eps_l1 + 1e-9).all()  # Linf set is inside 4 x the L1 set
@@ -255,7 +262,7 @@ def test_eps_linf_matches_full_minkowski_hull(name, rng):
     fc = np.flatnonzero(force_closure(p, n, obj.center_mass, obj.rho, 0.5, m))[:13]
     assert len(fc) == 13, "not enough FC grasps in the random pool"
     p, n = p[fc], n[fc]
-    s = score_grasps(p, n, obj.center_mass, obj.rho, 0.5, m)
+    s = score_grasps(p, n, obj.center_mass, obj.rho, ScoreConfig(mu=0.5, cone_edges=m))
     assert s.force_closure.all()
     w = primitive_wrenches(p, n, obj.center_mass, obj.rho, 0.5, m).reshape(-1, 4, m, 6)
     ref = []
@@ -271,7 +278,7 @@ def test_eps_linf_matches_full_minkowski_hull(name, rng):
 # ---- independent check of the hull: eps is the minimum of the support function -----------
 def test_eps_is_min_of_support_function(box, rng):
     p, n = fc_random_grasps(box, 5, rng)
-    s = score_grasps(p, n, box.center_mass, box.rho, 0.5, linf=False)
+    s = score_grasps(p, n, box.center_mass, box.rho, ScoreConfig(mu=0.5, metrics=NO_LINF))
     w = primitive_wrenches(p, n, box.center_mass, box.rho, 0.5, 8)
     u = rng.normal(size=(100_000, 6))
     u /= np.linalg.norm(u, axis=1, keepdims=True)

@@ -57,15 +57,18 @@ def test_score_config_validates_and_names_the_field():
     assert ScoreConfig(metrics=("robust", "LINF")).metrics == ("l1", "linf", "robust")
 
 
-def test_old_keyword_form_equals_config_form(box, rng):
+def test_config_form_only(box, rng):
+    """mu and cone_edges come from the ScoreConfig (the 0.x positional mu and the mu= /
+    cone_edges= / linf= overrides are gone: refused, not silently reinterpreted)."""
     p, n = random_grasps(box, 40, rng)
-    a = score_grasps(p, n, box.center_mass, box.rho, mu=0.4, cone_edges=6)
-    b = score_grasps(p, n, box.center_mass, box.rho, ScoreConfig(mu=0.4, cone_edges=6))
-    for k, v in a.to_columns().items():
-        assert (np.asarray(v) == np.asarray(b.to_columns()[k])).all(), k
-    cols = a.to_columns()
+    cols = score_grasps(p, n, box.center_mass, box.rho,
+                        ScoreConfig(mu=0.4, cone_edges=6)).to_columns()
     assert (cols["mu"] == 0.4).all() and (cols["cone_edges"] == 6).all()
     assert "eps_robust" not in cols and "eps_l1_exact" not in cols  # not asked for: absent
+    with pytest.raises(TypeError, match="must be a ScoreConfig"):
+        score_grasps(p, n, box.center_mass, box.rho, 0.4)
+    with pytest.raises(TypeError):
+        score_grasps(p, n, box.center_mass, box.rho, mu=0.4)
 
 
 # ---- eps_linf: equal to the hull of every Minkowski sum -----------------------------------

@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from harness.analytic.metrics import score_grasps
+from harness.analytic.metrics import ScoreConfig, score_grasps
 from harness.core.testing import assert_finite
 from harness.geometry.decomposition import decompose
 from harness.geometry.loading import load_object
@@ -31,7 +31,7 @@ def l_shape_grasps():
     ss = obj.surface_samples(PLAN.samples, PLAN.sample_method, 0)
     gs = plan_grasps(obj, ss, PLAN, np.random.default_rng(0))
     assert len(gs) == 8 and gs.stats["stopped_by"] != "time_limit"
-    sc = score_grasps(gs.points, gs.normals, obj.center_mass, obj.rho, mu=0.5)
+    sc = score_grasps(gs.points, gs.normals, obj.center_mass, obj.rho, ScoreConfig(mu=0.5))
     assert sc.force_closure.all()
     return obj, gs, decompose(obj)
 

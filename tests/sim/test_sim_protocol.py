@@ -28,10 +28,8 @@ BOX_N = np.array([[1.0, 0, 0], [1, 0, 0], [-1, 0, 0], [-1, 0, 0]])
 
 def _score(points, normals, obj, mu=0.5):
     from harness.analytic import metrics
-    if hasattr(metrics, "ScoreConfig"):
-        return metrics.score_grasps(points, normals, obj.center_mass, obj.rho,
-                                    metrics.ScoreConfig(mu=mu))
-    return metrics.score_grasps(points, normals, obj.center_mass, obj.rho, mu=mu, linf=False)
+    return metrics.score_grasps(points, normals, obj.center_mass, obj.rho,
+                                metrics.ScoreConfig(mu=mu))
 
 
 def _one(p, n, name="box") -> GraspSet:

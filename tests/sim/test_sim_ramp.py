@@ -11,7 +11,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from harness.analytic.metrics import score_grasps
+from harness.analytic.metrics import ScoreConfig, score_grasps
 from harness.geometry.decomposition import decompose
 from harness.geometry.loading import load_object
 from harness.planners import PlanConfig, plan_grasps
@@ -30,7 +30,7 @@ def box_grasps():
     gs = plan_grasps(obj, ss, PLAN, np.random.default_rng(0))
     assert len(gs) == 10
     assert score_grasps(gs.points, gs.normals, obj.center_mass, obj.rho,
-                        mu=0.5).force_closure.all()
+                        ScoreConfig(mu=0.5)).force_closure.all()
     return obj, gs, decompose(obj)
 
 

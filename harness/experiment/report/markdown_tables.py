@@ -3,6 +3,7 @@ object and strategy, strategies compared."""
 
 from __future__ import annotations
 
+from harness.analytic import metric_registry as registry
 from harness.experiment.report.tables import METRIC_LABEL, POPULATIONS
 from harness.experiment.report.values import ci_text, fraction_text, metric_label, num_text
 
@@ -137,12 +138,7 @@ def predictor_tables(nums: dict) -> list[str]:
            "percentile bootstrap CI (1000 resamples of grasps, shared by the predictors of "
            "a column). FC only is the planners' question (their grasps are all FC); pooled "
            "includes the non-FC control grasps (strategy random), which inflates every AUC. "
-           "Predictors: FC = force_closure and ε_L1 / ε_Linf = eps_l1 / eps_linf with "
-           "8-edge cones; FC (circular) = fc_exact and exact ε_L1 = eps_l1_exact with "
-           "circular cones; robust ε_L1 = eps_robust and P(FC) = p_fc (their FC fraction "
-           "over perturbed copies); GWS volume = volume; FC (soft) = fc_soft and soft "
-           "ε_L1 = eps_l1_soft with soft-finger contacts (torsion about the normals, "
-           "when computed). Per strategy and Spearman ρ: "
+           f"Predictors: {registry.legend()}. Per strategy and Spearman ρ: "
            "report.json (predictor_rows).", "",
            "| predictor | " + " | ".join(head) + " |", "|---" * (len(head) + 1) + "|"]
     notes = []

@@ -13,22 +13,21 @@ from pathlib import Path
 
 import numpy as np
 
+from harness.analytic import metric_registry as registry
+from harness.analytic.metrics import METRICS  # noqa: F401  (registers the built-in metrics)
 from harness.core.errors import HarnessError
 
-# Every grasps.csv score column that can predict the hold (those present are used).
-PREDICTORS = ("force_closure", "fc_exact", "eps_l1", "eps_l1_exact", "eps_linf",
-              "eps_robust", "p_fc", "volume", "fc_soft", "eps_l1_soft")
-BINARY_PREDICTORS = ("force_closure", "fc_exact", "fc_soft")
-# Predictors whose value is a probability (a reliability diagram is meaningful for them).
-PROBABILITY_PREDICTORS = ("p_fc",)
+# Every grasps.csv score column that can predict the hold (those present are used), in
+# the report's order, its flags and its probabilities (a reliability diagram is
+# meaningful for those): the metric registry's, following its registrations.
+PREDICTORS = registry.View(registry.predictors)
+BINARY_PREDICTORS = registry.View(lambda: registry.predictors(registry.FLAG))
+PROBABILITY_PREDICTORS = registry.View(lambda: registry.predictors(registry.PROBABILITY))
 POPULATIONS = ("end_to_end", "settled")
 # Per-grasp hold rate of each population (grasps.csv, harness.experiment.pipeline).
 RATE_COLUMN = {"end_to_end": "hold_rate", "settled": "hold_rate_settled"}
 TRIALS_COLUMN = {"end_to_end": "trials", "settled": "trials_disturbed"}
-METRIC_LABEL = {"eps_l1": "ε_L1", "eps_l1_exact": "exact ε_L1",
-                "eps_linf": "ε_Linf", "eps_robust": "robust ε_L1", "p_fc": "P(FC)",
-                "volume": "GWS volume", "force_closure": "FC", "fc_exact": "FC (circular)",
-                "eps_l1_soft": "soft ε_L1", "fc_soft": "FC (soft)"}
+METRIC_LABEL = registry.LabelView()  # {predictor column: its label}
 
 
 def load_tables(out_dir: str | Path) -> dict:
