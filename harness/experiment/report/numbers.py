@@ -51,9 +51,6 @@ def compute_numbers(tables: dict) -> dict:
     cfg = tables.get("config") or {}
     nums = _counts(tables, g)
     nums["hold"] = {p: hold_summary(population(g, p), p, f"hold|{p}") for p in POPULATIONS}
-    # kept at the top level for older readers of report.json (end to end)
-    nums["hold_rate"] = nums["hold"]["end_to_end"]["hold_rate"]
-    nums["held_all"] = nums["hold"]["end_to_end"]["held_all"]
     nums |= _predictor_numbers(g, tables["grasps"], nums["predictors_used"], cfg)
     nums["confusion"] = {p: confusion(population(g, p)) for p in POPULATIONS}
     max_grasps = (cfg.get("planner") or {}).get("max_grasps")
