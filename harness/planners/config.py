@@ -50,12 +50,6 @@ class PlanConfigError(ConfigError, PlannerError):
     stage config raises, and a PlannerError, as the planners always raised)."""
 
 
-def _suggest(value: str, valid: tuple[str, ...]) -> str:
-    # case-insensitive (random4SP -> random4sp): the one helper every config uses
-    from harness.core.validate import suggest
-    return suggest(value, valid)
-
-
 @dataclass(frozen=True)
 class PlanConfig:
     """Settings of one planner run (units in the names; validated when built).
@@ -126,11 +120,11 @@ class PlanConfig:
         valid = tuple(REGISTRY)  # the live registry (a planner added at run time counts)
         if self.strategy not in valid:
             raise PlanConfigError(f"strategy = {self.strategy!r} is unknown; "
-                                  f"{_suggest(str(self.strategy), valid)}valid: "
+                                  f"{validate.suggest(str(self.strategy), valid)}valid: "
                                   f"{', '.join(valid)}")
         if self.sample_method not in SAMPLE_METHODS:
             raise PlanConfigError(f"sample_method = {self.sample_method!r} is unknown; "
-                                  f"{_suggest(str(self.sample_method), SAMPLE_METHODS)}"
+                                  f"{validate.suggest(str(self.sample_method), SAMPLE_METHODS)}"
                                   f"valid: {', '.join(SAMPLE_METHODS)}")
         # Not a field (so neither in TOML nor in eq): whether surface was left to resolve,
         # so that replace(sample_method=...) resolves it again.
@@ -140,7 +134,7 @@ class PlanConfig:
                                else DEFAULT_SURFACE)
         if self.surface not in SURFACES:
             raise PlanConfigError(f"surface = {self.surface!r} is unknown; "
-                                  f"{_suggest(str(self.surface), SURFACES)}valid: "
+                                  f"{validate.suggest(str(self.surface), SURFACES)}valid: "
                                   f"{', '.join(SURFACES)}")
         if self.surface == "collision" and self.sample_method == "facets":
             raise PlanConfigError("sample_method = 'facets' is not available with surface = "
@@ -191,7 +185,7 @@ class PlanConfig:
         names = {f.name for f in dataclasses.fields(self)}
         unknown = sorted(set(changes) - names)
         if unknown:
-            hint = _suggest(unknown[0], tuple(sorted(names)))
+            hint = validate.suggest(unknown[0], tuple(sorted(names)))
             raise PlanConfigError(f"{', '.join(unknown)}: unknown PlanConfig field(s); "
                                   f"{hint}valid: {', '.join(sorted(names))}")
         if getattr(self, "_surface_auto", False) and "surface" not in changes:

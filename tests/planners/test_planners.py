@@ -559,20 +559,20 @@ def test_plan_config_errors_are_config_errors_and_defaults_are_documented():
         d.mu = 1.0
 
 
-def test_old_keyword_form_builds_the_same_plan(objects):
-    """The sweep's call form plan_grasps(obj, samples, strategy, mu, rng, **kw) still
-    works and equals the PlanConfig form."""
+def test_plan_grasps_takes_a_plan_config_only(objects):
+    """The 0.x call form plan_grasps(obj, samples, strategy, mu, rng, **kw) is gone: a
+    strategy name in the PlanConfig's place, or settings as keywords, are refused."""
     obj, s = objects["l_shape"]
-    old = plan_grasps(obj, s, "uniform", 0.5, np.random.default_rng(2), time_limit_s=10,
-                      max_grasps=0, max_iterations=5, prefilter=True, cone_edges=8,
-                      seed=4, max_members=16)
-    new = plan_grasps(obj, s, PlanConfig(strategy="uniform", mu=0.5, time_limit_s=10,
-                                         max_iterations=5, max_members=16),
-                      np.random.default_rng(2), seed=4)
-    assert len(new) > 0
-    assert np.array_equal(old.indices, new.indices) and old.seed == new.seed == 4
-    with pytest.raises(PlannerError, match="unknown option"):
-        plan_grasps(obj, s, "uniform", 0.5, np.random.default_rng(0), max_member=3)
+    gs = plan_grasps(obj, s, PlanConfig(strategy="uniform", mu=0.5, time_limit_s=10,
+                                        max_iterations=5, max_members=16),
+                     np.random.default_rng(2), seed=4)
+    assert len(gs) > 0 and gs.seed == 4
+    with pytest.raises(TypeError):
+        plan_grasps(obj, s, "uniform", 0.5, np.random.default_rng(2))
+    with pytest.raises(TypeError, match="config must be a PlanConfig"):
+        plan_grasps(obj, s, "uniform", np.random.default_rng(2))
+    with pytest.raises(TypeError):
+        plan_grasps(obj, s, PlanConfig(), np.random.default_rng(0), max_iterations=5)
 
 
 @pytest.mark.parametrize("strategy", STRATEGIES)
@@ -582,8 +582,8 @@ def test_nothing_found_is_an_empty_set_not_an_error(objects, strategy):
     g = np.linspace(-0.03, 0.03, 4)
     pts = np.array([[x, y, 0.02] for x in g for y in g[:2]])
     flat = SurfaceSamples(pts, np.tile([0.0, 0.0, 1.0], (len(pts), 1)))
-    gs = plan_grasps(obj, flat, strategy, 0.5, np.random.default_rng(0), time_limit_s=2,
-                     max_iterations=30)
+    gs = plan_grasps(obj, flat, PlanConfig(strategy=strategy, mu=0.5, time_limit_s=2,
+                                           max_iterations=30), np.random.default_rng(0))
     assert len(gs) == 0 and gs.stats["found"] == 0
     assert gs.stats["candidates"] == 30 and gs.stats["stopped_by"] == "max_iterations"
 
