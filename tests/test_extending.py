@@ -1,6 +1,8 @@
 """docs/extending.md's worked examples run as written: the disturbance profile it adds
 registers, is accepted where the built-in profiles are (ShakeConfig, the CLI's choices),
-and drives real trials."""
+and drives real trials; the metric it adds is accepted where the built-in metrics are
+(ScoreConfig, the TOML, harness score), computes its documented value and is one of the
+report's predictors."""
 
 from __future__ import annotations
 
@@ -85,3 +87,62 @@ def test_a_subclass_that_changes_only_the_load_drives_the_trial_bitwise():
                 assert sim.trial(u, 2 * m, "half_step") == sim.trial(u, m, "step")
     finally:
         del profiles.PROFILES["half_step"]
+
+
+# ---- Adding a metric --------------------------------------------------------------------
+@pytest.fixture
+def spread():
+    """The metric of docs/extending.md, registered by running the page's code, and removed
+    from the registry afterwards (after the built-ins, as its line in metrics.py is)."""
+    from harness.analytic import metric_registry, metrics  # noqa: F401  (the built-ins)
+    before = list(metric_registry.REGISTRY)
+    env: dict = {}
+    try:
+        for block in _blocks(_section("Adding a metric")):
+            exec(compile(block, str(DOC), "exec"), env)
+        yield metric_registry.REGISTRY["spread"]
+    finally:
+        metric_registry.REGISTRY.pop("spread", None)
+        assert list(metric_registry.REGISTRY) == before
+
+
+def test_the_documented_metric_is_accepted_and_computes_its_value(spread, tmp_path):
+    import tomllib
+
+    import pandas as pd
+
+    from harness.analytic import metric_registry
+    from harness.analytic.metrics import ScoreConfig, score_grasps
+    from harness.cli import main
+    from harness.cli.app import build_parser
+    from harness.core.errors import ConfigError
+    from harness.experiment.config import config_from_dict
+    from harness.experiment.report import tables
+    assert isinstance(spread, metric_registry.Metric)
+    # ScoreConfig and the TOML's [metrics] accept it (l1 added), a typo is refused
+    assert ScoreConfig(metrics=("spread",)).metrics == ("l1", "spread")
+    toml = ('[sweep]\nname = "ext"\noutput = "out"\n[objects]\nnames = ["box"]\n'
+            '[planner]\nmax_iterations = 10\n[metrics]\nmetrics = ["l1", "spread"]\n')
+    cfg = config_from_dict(tomllib.loads(toml), tmp_path)
+    assert cfg.score_config(0.5, 0).metrics == ("l1", "spread")
+    with pytest.raises(ConfigError, match="did you mean 'spread'"):
+        ScoreConfig(metrics=("sprad",))
+    # the documented value on the box's pinch; its column after the built-ins'
+    box = load_object("box")
+    s = score_grasps(BOX_P[None], BOX_N[None], box.center_mass, box.rho,
+                     ScoreConfig(metrics=("l1", "spread")))
+    assert round(float(s.contact_spread[0]), 4) == 0.8622
+    cols = list(s.to_columns())
+    assert cols.index("contact_spread") == cols.index("cone_edges") - 1
+    # harness score lists it and writes its column
+    score_cli = build_parser()._subparsers._group_actions[0].choices["score"]
+    assert "spread" in score_cli.format_help()
+    out = tmp_path / "scores.csv"
+    assert main(["score", "--object", "box", "--random", "30", "--metrics", "l1,spread",
+                 "--out", str(out)]) == 0
+    df = pd.read_csv(out)
+    assert (df["contact_spread"] > 0).all() and "eps_linf" not in df
+    # the report ranks it as a predictor, with its label and its phrase in the legend
+    assert tables.PREDICTORS[-1] == "contact_spread" and "contact_spread" in tables.PREDICTORS
+    assert tables.METRIC_LABEL["contact_spread"] == "contact spread"
+    assert metric_registry.legend().endswith("; " + spread.legend)
