@@ -2,7 +2,8 @@
 registers, is accepted where the built-in profiles are (ShakeConfig, the CLI's choices),
 and drives real trials; the metric it adds is accepted where the built-in metrics are
 (ScoreConfig, the TOML, harness score), computes its documented value and is one of the
-report's predictors."""
+report's predictors; the report section it adds stands where it was placed, with numbers
+that add up to the folder's trials."""
 
 from __future__ import annotations
 
@@ -146,3 +147,39 @@ def test_the_documented_metric_is_accepted_and_computes_its_value(spread, tmp_pa
     assert tables.PREDICTORS[-1] == "contact_spread" and "contact_spread" in tables.PREDICTORS
     assert tables.METRIC_LABEL["contact_spread"] == "contact spread"
     assert metric_registry.legend().endswith("; " + spread.legend)
+
+
+def test_the_documented_report_section_renders_in_its_place(tmp_path):
+    import json
+
+    import pandas as pd
+
+    from harness.experiment.config import config_from_dict
+    from harness.experiment.report import sections, write_report
+    from harness.experiment.sweep import run_sweep
+    cfg = config_from_dict({
+        "sweep": {"name": "sec", "output": str(tmp_path)}, "objects": {"names": ["box"]},
+        "planner": {"strategies": ["near_cm", "random"], "samples": 200,
+                    "iterations": {"near_cm": 2, "random": 200}, "max_grasps": 50,
+                    "keep_grasps": 3},
+        "simulation": {"window_s": 0.1}, "disturbances": {"magnitudes": [0.5]}})
+    out = run_sweep(cfg, workers=1, progress=False).out_dir
+    env: dict = {}
+    try:
+        for block in _blocks(_section("Adding a report section")):
+            exec(compile(block, str(DOC), "exec"), env)
+        nums = write_report(out)
+        md = (out / "report.md").read_text()
+        assert md.index("## Settle outcome") < md.index("## Trial outcomes per strategy") \
+            < md.index("## Hold per object and strategy")
+        tr = pd.read_csv(out / "trials.csv")
+        disturbed = tr[~tr["control"]]
+        counts = json.loads((out / "report.json").read_text())["trial_outcomes"]
+        assert counts == nums["trial_outcomes"]
+        assert sum(sum(r.values()) for r in counts.values()) == len(disturbed)
+        assert set(counts) == {"near_cm", "random"}
+        held = disturbed.groupby("strategy")["held"].sum()
+        assert all(counts[s].get("held", 0) == held[s] for s in counts)
+    finally:
+        sections.unregister_section("trial_outcomes")
+

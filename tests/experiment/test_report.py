@@ -734,3 +734,13 @@ def test_pictures_in_a_worker_equal_pictures_drawn_here(tmp_path, rng, monkeypat
         (tmp_path / "b" / "grasps_box.png").read_bytes()
     assert pictures.PicturesInBackground(tmp_path / "b", g, {}, 1.0, 500.0,
                                          only=[]).result() == {}
+
+
+def test_the_report_sections_are_the_registry_in_its_order():
+    """docs/formats.md names report.md's sections as the registry lists them."""
+    from pathlib import Path
+
+    from harness.experiment.report.sections import SECTIONS
+    doc = (Path(__file__).resolve().parents[2] / "docs" / "formats.md").read_text()
+    names = ", ".join(f"`{s.name}`" for s in SECTIONS)
+    assert f"(the registry `harness.experiment.report.sections`): {names}, then" in doc

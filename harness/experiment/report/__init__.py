@@ -22,7 +22,9 @@ One concept per module, imports pointing down (tests/test_layout.py):
 * :mod:`~harness.experiment.report.breaking`: the weakest-direction break as the outcome;
 * :mod:`~harness.experiment.report.strategies`: the strategy table (yield, speed, ε, hold);
 * :mod:`~harness.experiment.report.findings`: the answers and where grasps were lost;
-* :mod:`~harness.experiment.report.numbers`: :func:`compute_numbers`, every number
+* :mod:`~harness.experiment.report.sections`: the sections of report.md (their numbers
+  and Markdown), :func:`compute_numbers`;
+* :mod:`~harness.experiment.report.numbers`: the sections' numbers
   (statistics from :mod:`harness.experiment.stats`, settle / fidelity tables from
   :mod:`~harness.experiment.report.fidelity`);
 * :mod:`~harness.experiment.report.plots`: the PNG plots;
@@ -38,7 +40,6 @@ do so independently); report.json holds all of them, with NaN written as null an
 """
 
 from harness.experiment.report.markdown import write_report
-from harness.experiment.report.numbers import compute_numbers
 from harness.experiment.report.pictures import _eye as _eye
 from harness.experiment.report.pictures import (
     picture_mesh,
@@ -47,6 +48,7 @@ from harness.experiment.report.pictures import (
 )
 from harness.experiment.report.plots import plot_hold_vs_eps, plot_reliability
 from harness.experiment.report.predictors import predictor_rows
+from harness.experiment.report.sections import compute_numbers
 from harness.experiment.report.strategies import distinct_contacts
 from harness.experiment.report.tables import load_tables, prepare_grasps
 from harness.experiment.stats import (

@@ -9,21 +9,6 @@ from harness.core import defaults
 from harness.core.errors import HarnessError
 from harness.core.io import note_written, write_atomic, write_json_atomic
 from harness.experiment.report.drawn import Drawn, mesh_stat
-from harness.experiment.report.execution import execution_section
-from harness.experiment.report.gravity import g_section
-from harness.experiment.report.markdown_findings import findings_section
-from harness.experiment.report.markdown_tables import (
-    break_section,
-    confusion_table,
-    decomposition_section,
-    fidelity_section,
-    hold_group_section,
-    predictor_tables,
-    settle_section,
-    strategy_section,
-    sweep_section,
-)
-from harness.experiment.report.numbers import compute_numbers
 from harness.experiment.report.pictures import (
     PicturesInBackground,
     headline_metric,
@@ -36,6 +21,7 @@ from harness.experiment.report.plots import (
     plot_reliability,
     plot_roc,
 )
+from harness.experiment.report.sections import ReportInputs, compute_numbers, render_sections
 from harness.experiment.report.tables import (
     METRIC_LABEL,
     load_tables,
@@ -199,18 +185,7 @@ def _write_report(out_dir: Path, say, digests, tables, cfg, g, pictures_job, dra
 
 def _markdown(out_dir: Path, nums: dict, tables: dict, g, plots: dict) -> str:
     L = [f"# Sweep report: {out_dir.name}", ""]
-    L += findings_section(nums)
-    L += sweep_section(nums)
-    L += predictor_tables(nums)
-    L += execution_section(nums)
-    L += confusion_table(nums)
-    L += break_section(nums)
-    L += settle_section(tables, g)
-    L += hold_group_section(nums)
-    L += strategy_section(nums)
-    L += g_section(nums)
-    L += fidelity_section(nums, tables["trials"])
-    L += decomposition_section(nums)
+    L += render_sections(nums, ReportInputs(tables, g))  # harness.experiment.report.sections
     L += _plots_section(nums, plots)
     L += _common_section(out_dir)
     L += ["Every number above is in report.json. Files: grasps.csv, trials.csv, summary.csv "

@@ -1,7 +1,8 @@
 """The report's numbers, from the sweep's tables: every figure report.md and report.json show.
 
-:func:`compute_numbers` applies the statistics of :mod:`harness.experiment.stats` to
-grasps.csv / trials.csv / timings.csv per population, scope, predictor and strategy
+The sections (harness.experiment.report.sections) compute theirs with these: the
+statistics of :mod:`harness.experiment.stats` applied to grasps.csv / trials.csv /
+timings.csv per population, scope, predictor and strategy
 (:mod:`~harness.experiment.report.predictors`, :mod:`~harness.experiment.report.strategies`,
 :mod:`~harness.experiment.report.breaking`, :mod:`~harness.experiment.report.findings`),
 with the settle / fidelity tables of :mod:`~harness.experiment.report.fidelity`.
@@ -19,9 +20,6 @@ from harness.experiment.report.breaking import (
     ramp_only,
     weakest_break,
 )
-from harness.experiment.report.findings import findings, losses
-from harness.experiment.report.gravity import g_numbers
-from harness.experiment.report.hold import confusion, hold_summary
 from harness.experiment.report.predictors import (
     best_predictor,
     constant_predictors,
@@ -38,41 +36,21 @@ from harness.experiment.report.tables import (
     as_float,
     population,
     predictors_present,
-    prepare_grasps,
 )
 from harness.experiment.report.values import json_records, num
 from harness.experiment.stats import spearman
 
 
-def compute_numbers(tables: dict) -> dict:
-    """Every number the report shows, from the tables (tests recompute them)."""
-    g = prepare_grasps(tables["grasps"])
-    tm, tr = tables["timings"], tables["trials"]
+def strategy_numbers(g, tables: dict) -> dict:
+    """The strategy table, with the config's max_grasps (None when unset or unreadable)."""
     cfg = tables.get("config") or {}
-    nums = _counts(tables, g)
-    nums["hold"] = {p: hold_summary(population(g, p), p, f"hold|{p}") for p in POPULATIONS}
-    nums |= _predictor_numbers(g, tables["grasps"], nums["predictors_used"], cfg)
-    nums["confusion"] = {p: confusion(population(g, p)) for p in POPULATIONS}
     max_grasps = (cfg.get("planner") or {}).get("max_grasps")
-    nums["max_grasps"] = int(max_grasps) if isinstance(max_grasps, int) and max_grasps > 0 \
-        else None
-    nums["strategies"] = strategy_rows(g, tm, nums["max_grasps"])
-    nums |= _settle_numbers(tr, g)
-    nums["fidelity"] = _fidelity_numbers(tr)
-    nums["decomposition_warnings"] = decomposition_warnings(tm, tables.get("markers", []))
-    nums |= _break_numbers(g, tr)
-    nums["ramp_only"] = ramp_only(tr)
-    if gn := g_numbers(g):  # only when the answers in g ran: report.json unchanged otherwise
-        nums["g_multiple"] = gn
-    nums["losses"] = losses(g, tm, tables.get("task_errors"), nums["settle_table"])
-    nums["findings"] = findings(g, nums)
-    if "hold_probability" in g:   # execution noise (report/execution.py)
-        from harness.experiment.report.execution import execution_predictor_rows
-        nums["execution_predictors"] = execution_predictor_rows(g)
-    return nums
+    max_grasps = int(max_grasps) if isinstance(max_grasps, int) and max_grasps > 0 else None
+    return {"max_grasps": max_grasps,
+            "strategies": strategy_rows(g, tables["timings"], max_grasps)}
 
 
-def _counts(tables: dict, g) -> dict:
+def counts(tables: dict, g) -> dict:
     """How many tasks, grasps (shaken, settled) and trials the sweep has, its FC ratio and
     the predictor columns present; ``g`` is :func:`prepare_grasps` of grasps.csv."""
     tm, tr = tables["timings"], tables["trials"]
@@ -92,7 +70,7 @@ def _counts(tables: dict, g) -> dict:
         "predictors_used": predictors_present(g)}
 
 
-def _predictor_numbers(g, raw_grasps, used: list[str], cfg: dict) -> dict:
+def predictor_numbers(g, raw_grasps, used: list[str], cfg: dict) -> dict:
     """The predictor table, the best predictor per population and scope, the predictors
     not computed (``raw_grasps``: grasps.csv as read), constant or identical, and the
     reliability of the probability-valued ones."""
@@ -118,7 +96,7 @@ def _predictor_numbers(g, raw_grasps, used: list[str], cfg: dict) -> dict:
     return out
 
 
-def _settle_numbers(tr, g) -> dict:
+def settle_numbers(tr, g) -> dict:
     """The settle table, never-disturbed grasp units per status, and the hold per group
     (end to end, then conditional on settling); empty without trials."""
     from harness.experiment.report.fidelity import hold_stats, settle_table
@@ -135,15 +113,17 @@ def _settle_numbers(tr, g) -> dict:
             "hold_by_group": json_records(both[0]) + json_records(both[1])}
 
 
-def _break_numbers(g, tr) -> dict:
-    """With breaking magnitudes (ramp / bisect): the weakest-break Spearman ρ of ε_L1 and
-    of every predictor, and the best of them; {} without."""
+def break_numbers(g, tr) -> dict:
+    """Whether every broken direction comes from ramps (``ramp_only``), and with breaking
+    magnitudes (ramp / bisect) the weakest-break Spearman ρ of ε_L1 and of every
+    predictor, and the best of them."""
+    out = {"ramp_only": ramp_only(tr)}
     if not (len(g) and "break_magnitude" in tr
             and as_float(tr["break_magnitude"]).notna().any()):
-        return {}
+        return out
     w = weakest_break(tr, g)
     rows = break_predictor_rows(g, tr)
-    return {"bisect": {"grasps": int(len(w)),
+    return out | {"bisect": {"grasps": int(len(w)),
                        "spearman_eps_l1_weakest_break": num(
                            spearman(w["eps_l1"], w["break_magnitude"]))},
             "break_predictors": rows,
@@ -151,7 +131,7 @@ def _break_numbers(g, tr) -> dict:
                                      for s in ("fc_only", "pooled")}}
 
 
-def _fidelity_numbers(tr) -> dict:
+def fidelity_numbers(tr) -> dict:
     from harness.experiment.report.fidelity import (
         CAPACITY_COLUMNS,
         better_capacity,
