@@ -39,16 +39,70 @@ _CHOICES = (
 )
 
 
-def _defaults() -> dict[str, dict]:
-    """{owner: {field: default}} for the flags' owners."""
-    from dataclasses import fields
+# Fields with a fixed set of values (the named constant of the field's module).
+_FIELD_CHOICES = {"cone": "CONES", "integrator": "INTEGRATORS", "contact_model": "CONTACT_MODELS"}
 
+
+def _owners():
+    """(owner, config class) of the flags: the scene, its hand, the protocol."""
     from harness.sim.hand import HandConfig
     from harness.sim.protocol import ShakeConfig
     from harness.sim.scene import SceneConfig
-    return {owner: {f.name: f.default for f in fields(cls)}
-            for owner, cls in (("scene", SceneConfig), ("hand", HandConfig),
-                               ("shake", ShakeConfig))}
+    return (("scene", SceneConfig), ("hand", HandConfig), ("shake", ShakeConfig))
+
+
+def _named() -> set[str]:
+    """Fields with a flag of their own above (their own name, help and type)."""
+    return ({f for _, _, f, _, _ in _FLAGS} | {f for _, _, f, _, _ in _CHOICES}
+            | {"magnitudes", "gravity", "hand"})
+
+
+def field_flags() -> list[tuple[str, str, str, object]]:
+    """(flag, owner, field, annotation) for every other field of the stage: every
+    [simulation] / [disturbances] key of a sweep has its flag here, named after the key
+    (tests/cli/test_shake_flags.py checks both ways)."""
+    import dataclasses
+    import typing
+    out = []
+    for owner, cls in _owners():
+        hints = typing.get_type_hints(cls)
+        for f in dataclasses.fields(cls):
+            if f.name not in _named():
+                out.append((f"--{f.name.replace('_', '-')}", owner, f.name, hints[f.name]))
+    return out
+
+
+def _add_field_flag(p, flag: str, owner: str, field: str, hint, default) -> None:
+    """One generated flag: its type from the field's annotation; a bool is --x / --no-x,
+    a tuple takes its values after the flag (none: an empty tuple)."""
+    import argparse
+    import typing
+
+    from harness.sim import protocol, scene
+    section = "disturbances" if field in protocol.DISTURBANCE_FIELDS else "simulation"
+    shown = " ".join(map(str, default)) if isinstance(default, tuple) else default
+    kw: dict = {"dest": f"{owner}__{field}", "default": None,
+                "help": f"[{section}] {field} (default {shown}; docs/protocol.md)"}
+    args = typing.get_args(hint)
+    if hint is bool:
+        kw["action"] = argparse.BooleanOptionalAction
+    elif typing.get_origin(hint) is tuple:
+        kw["type"] = args[0]
+        kw["nargs"] = 2 if len(args) == 2 and args[1] is not Ellipsis else "*"
+    else:
+        kw["type"] = hint if hint in (int, float, str) else float
+        if field in _FIELD_CHOICES:
+            kw["choices"] = tuple(getattr(scene, _FIELD_CHOICES[field]))
+    if "type" in kw and "choices" not in kw:
+        kw["metavar"] = {int: "N", str: "S"}.get(kw["type"], "F")
+    p.add_argument(flag, **kw)
+
+
+def _defaults() -> dict[str, dict]:
+    """{owner: {field: default}} for the flags' owners."""
+    from dataclasses import MISSING, fields
+    return {owner: {f.name: f.default if f.default is not MISSING else None
+                    for f in fields(cls)} for owner, cls in _owners()}
 
 
 def register(sub) -> None:
@@ -74,6 +128,10 @@ def register(sub) -> None:
     p.add_argument("--gravity", action="store_true", default=None,
                    help=f"gravity on (-z) during settle and trials (default {scene_d['gravity']})")
     p.add_argument("--limit", type=int, default=None, help="shake only the first N grasps")
+    every = p.add_argument_group("every other protocol setting (the sweep's [simulation] and "
+                                 "[disturbances] keys of the same names)")
+    for flag, owner, field, hint in field_flags():
+        _add_field_flag(every, flag, owner, field, hint, defaults[owner][field])
     p.set_defaults(handler=run)
 
 
@@ -96,6 +154,14 @@ def configs_from_args(args):
         kw["shake"]["magnitudes"] = tuple(args.magnitudes)
     if args.gravity:
         kw["scene"]["gravity"] = True
+    for _, owner, field, _ in field_flags():
+        v = getattr(args, f"{owner}__{field}")
+        if v is not None:
+            kw[owner][field] = tuple(v) if isinstance(v, list) else v
+    if "contact_model" in kw["scene"] and "condim" not in kw["scene"]:
+        # as in a sweep: the contact model alone is a complete setting (its condim)
+        from harness.sim.scene import condim_of
+        kw["scene"]["condim"] = condim_of(kw["scene"]["contact_model"])
     scene, shake = SceneConfig(hand=HandConfig(**kw["hand"]), **kw["scene"]), \
         ShakeConfig(**kw["shake"])
     shake.check_scene(scene)  # before any grasp is read or simulated

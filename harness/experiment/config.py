@@ -230,13 +230,13 @@ def _condim_from_contact_model(raw: dict[str, Any]) -> dict[str, Any]:
     """``simulation.contact_model`` given without ``condim``: the condim that model needs
     (soft 4, point 3), so `contact_model = "soft"` alone is a complete setting. Both given
     and disagreeing stays an error (SceneConfig names both keys)."""
-    from harness.sim.scene import CONTACT_MODELS
+    from harness.sim.scene import CONTACT_MODELS, condim_of
     sim = raw.get("simulation")
     if (not isinstance(sim, dict) or "condim" in sim
             or not isinstance(sim.get("contact_model"), str)
             or sim["contact_model"] not in CONTACT_MODELS):
         return raw
-    return raw | {"simulation": sim | {"condim": CONTACT_MODELS[sim["contact_model"]][-1]}}
+    return raw | {"simulation": sim | {"condim": condim_of(sim["contact_model"])}}
 
 
 def _build_common_grasp(raw: dict[str, Any]) -> Any:

@@ -166,6 +166,12 @@ class SceneConfig:
         return [self.mu, torsion, 0.0]
 
 
+def condim_of(contact_model: str) -> int:
+    """The condim a contact model is simulated with (point 3, soft 4): what a config that
+    names only the contact model gets."""
+    return CONTACT_MODELS[contact_model][-1]
+
+
 def with_contact_model(scene: SceneConfig, contact_model: str) -> SceneConfig:
     """``scene`` with ``contact_model`` and the condim it needs (3 point, 4 soft)."""
     import dataclasses
@@ -173,7 +179,7 @@ def with_contact_model(scene: SceneConfig, contact_model: str) -> SceneConfig:
         raise ConfigError(f"contact_model = {contact_model!r}; allowed "
                           f"{', '.join(CONTACT_MODELS)}")
     return dataclasses.replace(scene, contact_model=contact_model,
-                               condim=CONTACT_MODELS[contact_model][-1])
+                               condim=condim_of(contact_model))
 
 
 @dataclass(frozen=True, eq=False)
