@@ -52,7 +52,10 @@ def test_ruff_is_clean():
 
 
 def test_readme_lists_every_cli_flag():
-    """Every flag of every sub-command appears in the README's command-line section."""
+    """Every flag of every sub-command appears in the README's command-line section, but
+    the flags `harness shake` generates from the protocol's config fields (destination
+    ``owner__field``): the README names them as ``--KEY``, and docs/protocol.md's parameter
+    table has every field (tests/sim/test_protocol_doc.py)."""
     import argparse
     from pathlib import Path
     readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
@@ -63,6 +66,9 @@ def test_readme_lists_every_cli_flag():
     for name in SUBCOMMANDS:
         assert f"harness {name}" in section, name
         for action in sub.choices[name]._actions:
+            if "__" in action.dest:
+                assert "[--KEY ...]" in section, "the generated flags' line"
+                continue
             for opt in action.option_strings:
                 if opt.startswith("--") and opt != "--help" and opt not in section:
                     missing.append(f"{name} {opt}")
