@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from harness.core import defaults
 from harness.core.errors import HarnessError
 
 
@@ -57,7 +58,7 @@ def tangent_frames(normals: np.ndarray,
     return t1, t2
 
 
-def cone_edges(normals_out: np.ndarray, mu: float, m: int = 8,
+def cone_edges(normals_out: np.ndarray, mu: float, m: int = defaults.CONE_EDGES,
                circumscribed: bool = False, toward: np.ndarray | None = None) -> np.ndarray:
     """Linearised friction-cone edges for outward normals (..., 3) -> (..., m, 3).
 

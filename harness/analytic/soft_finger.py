@@ -109,7 +109,7 @@ class SoftFinger:
 
 
 def soft_finger_wrenches(points, normals, com, rho: float, mu: float, torsion_m: float,
-                         m: int = 8, levels: int = 0) -> np.ndarray:
+                         m: int = defaults.CONE_EDGES, levels: int = 0) -> np.ndarray:
     """Primitive wrenches of G grasps of k soft-finger contacts each.
 
     Args:
@@ -165,7 +165,7 @@ def _flat(w: np.ndarray) -> np.ndarray:
 
 
 def soft_epsilon_l1(points, normals, com, rho: float, mu: float, torsion_m: float,
-                    m: int = 8, levels: int = 0) -> np.ndarray:
+                    m: int = defaults.CONE_EDGES, levels: int = 0) -> np.ndarray:
     """Ferrari-Canny epsilon (L1 budget) of G soft-finger grasps, (G,) float >= 0.
 
     One qhull call per grasp (each hull is a different 6-D problem; there is no batched
@@ -180,7 +180,7 @@ def soft_epsilon_l1(points, normals, com, rho: float, mu: float, torsion_m: floa
 
 
 def soft_force_closure(points, normals, com, rho: float, mu: float, torsion_m: float,
-                       m: int = 8, levels: int = 0) -> np.ndarray:
+                       m: int = defaults.CONE_EDGES, levels: int = 0) -> np.ndarray:
     """(G,) bool: the origin strictly inside the soft-finger grasp wrench space
     (:func:`soft_epsilon_l1` > FC_TOL). Args as :func:`soft_finger_wrenches`."""
     return soft_epsilon_l1(points, normals, com, rho, mu, torsion_m, m, levels) > FC_TOL
@@ -206,7 +206,7 @@ def _hull_epsilon(w: np.ndarray) -> float:
 
 
 def soft_capacity(points, normals, com, rho: float, mu: float, torsion_m: float, directions,
-                  m: int = 8, levels: int = 0) -> np.ndarray:
+                  m: int = defaults.CONE_EDGES, levels: int = 0) -> np.ndarray:
     """Radial function of the soft-finger grasp wrench space: the largest t >= 0 with t u
     in the hull of the generators and the origin, per grasp and direction.
 

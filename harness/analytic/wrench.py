@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from harness.analytic.friction import cone_edges
+from harness.core import defaults
 
 
 def wrenches(points: np.ndarray, forces: np.ndarray, com: np.ndarray,
@@ -22,7 +23,8 @@ def wrenches(points: np.ndarray, forces: np.ndarray, com: np.ndarray,
 
 
 def primitive_wrenches(points: np.ndarray, normals: np.ndarray, com: np.ndarray, rho: float,
-                       mu: float, m: int = 8, circumscribed: bool = False) -> np.ndarray:
+                       mu: float, m: int = defaults.CONE_EDGES,
+                       circumscribed: bool = False) -> np.ndarray:
     """Primitive wrenches of G four-contact grasps.
 
     points, normals: (G, k, 3) contact points (object frame) and outward unit normals.
