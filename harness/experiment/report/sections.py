@@ -17,7 +17,7 @@ has a worked example.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import harness.experiment.report.numbers as n
@@ -47,7 +47,6 @@ class ReportInputs:
 
     tables: dict
     g: Any
-    extra: dict = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
