@@ -153,10 +153,10 @@ def shake_throughput(objs, per_object: int, runs: int) -> None:
     decs = {o.name: decompose(o) for o in objs}  # not timed (cached once per object)
     sets = {o.name: _planned_fc(o, per_object) for o in objs}
     scene = SceneConfig()
-    variants = {"circular by ipm": (ipm, ShakeConfig(control_trial=False)),
+    variants = {"circular by ipm": (ipm, ShakeConfig.of(control_trial=False)),
                 "circular by column generation": (column_generation,
-                                                  ShakeConfig(control_trial=False)),
-                "no capacity columns": (ipm, ShakeConfig(control_trial=False,
+                                                  ShakeConfig.of(control_trial=False)),
+                "no capacity columns": (ipm, ShakeConfig.of(control_trial=False,
                                                          capacities=()))}
     res = {k: [] for k in variants}
     try:

@@ -28,7 +28,6 @@ the landing projection, minus the trials a missed landing never runs).
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import math
 import time
 from pathlib import Path
@@ -90,8 +89,8 @@ def _noisy(shake, level):
     """The shake config with one noise level's σ's (one execution at level "none")."""
     _, s_pos, s_app, s_pose_m, s_pose_deg = level
     if level[0] == NONE[0]:
-        shake = dataclasses.replace(shake, executions=1)
-    return dataclasses.replace(shake, execution_noise_position_m=s_pos,
+        shake = shake.replace(executions=1)
+    return shake.replace(execution_noise_position_m=s_pos,
                                execution_noise_approach_deg=s_app,
                                execution_noise_pose_m=s_pose_m,
                                execution_noise_pose_deg=s_pose_deg)
@@ -121,7 +120,7 @@ def _cost(cfg, name: str, args, shake) -> list[str]:
 
     from harness.sim.shake import shake_grasps
     obj, dec, gs, _, scene = _plan(cfg, name, args.grasps)
-    plain_cfg = dataclasses.replace(shake, executions=1)
+    plain_cfg = shake.replace(executions=1)
     runs: dict[str, list[tuple[float, float]]] = {"plain": []}
     runs.update({lv[0]: [] for lv in LEVELS})
     for _ in range(args.cost):
@@ -131,7 +130,7 @@ def _cost(cfg, name: str, args, shake) -> list[str]:
                 sh = _noisy(shake, next(v for v in LEVELS if v[0] == key))
             w, c = time.perf_counter(), time.process_time()
             shake_grasps(obj, gs, scene, sh, decomposition=dec)
-            n = len(gs) * sh.executions
+            n = len(gs) * sh.execution.executions
             runs[key].append(((time.perf_counter() - w) / n, (time.process_time() - c) / n))
     med = {k: (statistics.median(r[0] for r in v), statistics.median(r[1] for r in v))
            for k, v in runs.items()}
@@ -175,7 +174,7 @@ def main(argv=None) -> int:
               "| CPU ratio to plain |\n|---|---|---|---|---|---|")
     for path in CONFIGS:
         cfg = load_config(REPO / path)
-        shake = dataclasses.replace(cfg.shake_config(0), executions=args.executions,
+        shake = cfg.shake_config(0).replace(executions=args.executions,
                                     capacities=())
         mu = cfg.friction.mu[0]
         for name in cfg.objects.names:

@@ -107,7 +107,7 @@ def main(argv=None) -> None:
         for finger in a.fingers.split(","):
             scene = SceneConfig(hand=HandConfig(finger=finger))
             for controller in a.controllers.split(","):
-                shake = ShakeConfig(controller=controller, profile=a.profile,
+                shake = ShakeConfig.of(controller=controller, profile=a.profile,
                                     control_trial=False, seed=a.seed)
                 t0 = time.perf_counter()
                 df = shake_grasps(obj, gs, scene, shake, dec)

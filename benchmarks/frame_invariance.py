@@ -52,7 +52,7 @@ def translation(name: str, count: int, strategy: str, mags, control: bool) -> No
     gs = planned(obj, count, strategy)
     obj2, dec2 = moved_object(obj, dec, np.eye(3), SHIFT)
     gs2 = moved_grasps(gs, np.eye(3), SHIFT)
-    shake = ShakeConfig(magnitudes=tuple(mags), control_trial=control)
+    shake = ShakeConfig.of(magnitudes=tuple(mags), control_trial=control)
     t0 = time.perf_counter()
     a = shake_grasps(obj, gs, SceneConfig(), shake, dec)
     b = shake_grasps(obj2, gs2, SceneConfig(), shake, dec2)

@@ -55,7 +55,7 @@ def run(obj, p, n, shake: ShakeConfig, scene: SceneConfig) -> list[dict]:
         out.append({"steps": sim.steps - s0, "wall_s": time.perf_counter() - t0,
                     "cpu_s": time.process_time() - c0, "lo": lo, "hi": hi, "cap": caps[i],
                     "inside": (lo <= caps[i] <= hi) if np.isfinite(hi)
-                    else caps[i] >= shake.g_max})
+                    else caps[i] >= shake.g.g_max})
     return out
 
 
@@ -85,12 +85,12 @@ def main() -> None:
     a = ap.parse_args()
     box, scene = load_object("box"), SceneConfig()
     base = dict(directions="gravity", control_trial=False, capacities=(), g_multiples=True)
-    default = ShakeConfig(**base)
+    default = ShakeConfig.of(**base)
     report("pinch, default (8 g, 7 halvings, 0.5 grip/s)", run(box, BOX_P, BOX_N, default,
                                                                scene))
     for rate in (0.5, 2.0):
         report(f"pinch, 40 g, 5 halvings, {rate} grip/s",
-               run(box, BOX_P, BOX_N, ShakeConfig(**base, g_max=40.0, g_iters=5,
+               run(box, BOX_P, BOX_N, ShakeConfig.of(**base, g_max=40.0, g_iters=5,
                                                   g_rise_rate=rate), scene))
     grasps = fc_grasps(box, a.grasps)
     rows = []
@@ -99,7 +99,7 @@ def main() -> None:
     report(f"{a.grasps} random FC box grasps, default", rows)
     rows = []
     for p, n in grasps:
-        rows += run(box, p, n, ShakeConfig(**base, g_max=64.0, g_iters=7), scene)
+        rows += run(box, p, n, ShakeConfig.of(**base, g_max=64.0, g_iters=7), scene)
     report(f"{a.grasps} random FC box grasps, 64 g, 7 halvings, 0.5 grip/s", rows)
 
 

@@ -99,12 +99,12 @@ def _bare_trial_seconds(sims, trials, shake=None) -> tuple[float, int]:
         rows = trials[(trials.grasp_id == gid) & (trials.sim_steps > 0)]
         w = rows[["fx", "fy", "fz", "tx", "ty", "tz"]].to_numpy()
         n = rows.sim_steps.to_numpy()
-        schedule = shake is not None and shake.profile != "step"
+        schedule = shake is not None and shake.disturbance.profile != "step"
         if schedule:
             dirs, labels = disturbance_directions(shake, gid)
             unit = {lab: scaled_wrench(u, 1.0, sim.hand.grip_force_n, sim.rho)
                     for u, lab in zip(dirs, labels, strict=True)}
-            dt, ch = sim.sc.timestep_s, shake.profile_update_steps
+            dt, ch = sim.sc.timestep_s, shake.trial.profile_update_steps
         for k in range(len(rows)):
             mujoco.mj_setState(sim.m, sim.d, sim.state, sim.state_spec)
             sim.d.xfrc_applied[:] = 0
@@ -120,11 +120,11 @@ def _bare_trial_seconds(sims, trials, shake=None) -> tuple[float, int]:
                 while done < nk:
                     kk = min(ch, nk - done)
                     tm = (done + 0.5 * kk) * dt
-                    if shake.profile == "ramp":
-                        sim.d.xfrc_applied[sim.body] = shake.ramp_rate * tm * uw
+                    if shake.disturbance.profile == "ramp":
+                        sim.d.xfrc_applied[sim.body] = shake.disturbance.ramp_rate * tm * uw
                     else:
                         sim.d.xfrc_applied[sim.body] = amp * math.sin(
-                            2 * math.pi * shake.shake_frequency_hz * tm) * uw
+                            2 * math.pi * shake.disturbance.shake_frequency_hz * tm) * uw
                     mujoco.mj_step(sim.m, sim.d, kk)
                     done += kk
             total += time.perf_counter() - t0
@@ -138,11 +138,11 @@ def _loop_seconds(sims, shake) -> float:
     total = 0.0
     for gid, sim in sims.items():
         dirs, _ = disturbance_directions(shake, gid)
-        mags = (0.0,) if shake.profile == "ramp" else shake.magnitudes
+        mags = (0.0,) if shake.disturbance.profile == "ramp" else shake.disturbance.magnitudes
         t0 = time.perf_counter()
         for u in dirs:
             for mag in mags:
-                sim.trial(u, mag, shake.profile)
+                sim.trial(u, mag, shake.disturbance.profile)
         total += time.perf_counter() - t0
     return total
 
@@ -156,11 +156,11 @@ def throughput(objs, sets, decs, runs: int) -> None:
           f"{scene.impratio}, dt {scene.timestep_s} s) ==")
     base = dict(control_trial=False, capacities=())
     configs = {
-        "step, default capacity columns": ShakeConfig(control_trial=False),
-        "step": ShakeConfig(**base),
-        "step, early_exit off (full windows)": ShakeConfig(early_exit=False, **base),
-        "ramp": ShakeConfig(profile="ramp", **base),
-        "shake": ShakeConfig(profile="shake", **base)}
+        "step, default capacity columns": ShakeConfig.of(control_trial=False),
+        "step": ShakeConfig.of(**base),
+        "step, early_exit off (full windows)": ShakeConfig.of(early_exit=False, **base),
+        "ramp": ShakeConfig.of(profile="ramp", **base),
+        "shake": ShakeConfig.of(profile="shake", **base)}
     tables: dict[str, list] = {}
     for name, shake in configs.items():
         res = []
@@ -189,7 +189,7 @@ def throughput(objs, sets, decs, runs: int) -> None:
                         "trials": n_trials})
         med = {k: statistics.median(r[k] for r in res) for k in res[0]}
         runs_tps = ", ".join(f"{r['tps']:.1f}" for r in res)
-        sched = ("" if shake.profile == "step" else
+        sched = ("" if shake.disturbance.profile == "step" else
                  f", {med['overhead_s']:.2f}x bare mj_step under the same load schedule")
         print(f"{name}: {med['tps']:.1f} trials/s per core (runs {runs_tps}; "
               f"{med['sim_tps']:.1f} simulated; {med['cpu_tps']:.1f} per CPU-second of "
@@ -214,14 +214,14 @@ def breaking(objs, sets, decs, runs: int) -> None:
     from harness.sim.scene import SceneConfig
     from harness.sim.shake import shake_grasps
     scene = SceneConfig()
-    ramp = ShakeConfig(profile="ramp", control_trial=False)
+    ramp = ShakeConfig.of(profile="ramp", control_trial=False)
     configs = {"ramp": ramp,
-               "bisect (instant steps)": ShakeConfig(mode="bisect", control_trial=False),
-               "bisect (steps rising at the ramp rate)": ShakeConfig(
-                   mode="bisect", step_rise_rate=ramp.ramp_rate, control_trial=False)}
-    print(f"\n== 2. 12 breaking magnitudes per grasp (ramp {ramp.ramp_rate} grip/s up to "
-          f"{ramp.ramp_max}; bisect {ramp.bisect_iters} halvings of [0, "
-          f"{ramp.bisect_max}]) ==")
+               "bisect (instant steps)": ShakeConfig.of(mode="bisect", control_trial=False),
+               "bisect (steps rising at the ramp rate)": ShakeConfig.of(
+                   mode="bisect", step_rise_rate=ramp.disturbance.ramp_rate, control_trial=False)}
+    rd = ramp.disturbance
+    print(f"\n== 2. 12 breaking magnitudes per grasp (ramp {rd.ramp_rate} grip/s up to "
+          f"{rd.ramp_max}; bisect {rd.bisect_iters} halvings of [0, {rd.bisect_max}]) ==")
     times: dict[str, list[float]] = {k: [] for k in configs}
     steps: dict[str, int] = {}
     n_grasps = sum(len(sets[o.name]) for o in objs)
@@ -253,7 +253,7 @@ for name in sys.argv[2].split(","):
     obj = load_object(name)
     p, n = data[name + "_p"], data[name + "_n"]
     gs = GraspSet(np.full((len(p), 4), -1), p, n)
-    df = shake_grasps(obj, gs, ShakeConfig(magnitudes=(0.25,)))
+    df = shake_grasps(obj, gs, ShakeConfig.of(magnitudes=(0.25,)))
     first = df.groupby("grasp_id").first()
     ok = ~first.status.isin(["settle_failed", "no_contact"]) \
         & np.isfinite(first.settle_translation_m.to_numpy(float))
@@ -297,7 +297,7 @@ def settle_rates(count: int) -> None:
             tot["before"][1] += b[1]
         for grav in (False, True):
             df = shake_grasps(o, sets[o.name], SceneConfig(gravity=grav),
-                              ShakeConfig(directions="gravity", window_s=0.05,
+                              ShakeConfig.of(directions="gravity", window_s=0.05,
                                           control_trial=False), decompose(o))
             first = df.groupby("grasp_id").first()
             key = f"after, gravity {'on' if grav else 'off'}"

@@ -87,11 +87,11 @@ def main(argv=None) -> None:
 
     base = SceneConfig() if a.torsion_m is None else SceneConfig(torsion_m=a.torsion_m)
     scenes = {m: with_contact_model(base, m) for m in ("point", "soft")}
-    shake = ShakeConfig(seed=a.seed, capacities=())
+    shake = ShakeConfig.of(seed=a.seed, capacities=())
     score = ScoreConfig(metrics=("l1", "l1_soft"), torsion_m=base.torsion_m)
     print(f"torsion_m = {base.torsion_m} m, mu = {base.mu}, grip {base.hand.grip_force_n} N, "
-          f"controller {shake.controller}, magnitudes {shake.magnitudes}, "
-          f"directions {shake.directions}")
+          f"controller {shake.grip.controller}, magnitudes {shake.disturbance.magnitudes}, "
+          f"directions {shake.disturbance.directions}")
     rows, totals = [], {m: np.zeros(5, int) for m in scenes}
     statuses: dict[str, dict] = {m: {} for m in scenes}
     fc_tot = np.zeros(3, int)

@@ -51,7 +51,7 @@ def test_the_documented_profile_runs_where_the_built_ins_run(triangle):
     assert isinstance(triangle, profiles.Profile)
     box = load_object("box")
     gs = GraspSet(np.full((1, 4), -1), BOX_P[None], BOX_N[None], object="box")
-    shake = ShakeConfig(profile="triangle", magnitudes=(0.2, 50.0), window_s=0.3,
+    shake = ShakeConfig.of(profile="triangle", magnitudes=(0.2, 50.0), window_s=0.3,
                         capacities=())
     df = shake_grasps(box, gs, SceneConfig(), shake)
     trials = df[~df.control]
@@ -63,7 +63,7 @@ def test_the_documented_profile_runs_where_the_built_ins_run(triangle):
     shake_cli = build_parser()._subparsers._group_actions[0].choices["shake"]
     assert "triangle" in shake_cli.format_help()
     with pytest.raises(Exception, match="choose one of step, ramp, shake, triangle"):
-        ShakeConfig(profile="trianlge")
+        ShakeConfig.of(profile="trianlge")
 
 
 def test_a_subclass_that_changes_only_the_load_drives_the_trial_bitwise():
@@ -81,7 +81,7 @@ def test_a_subclass_that_changes_only_the_load_drives_the_trial_bitwise():
     profiles.register_profile(HalfStep)
     try:
         box = load_object("box")
-        sim, rec = settle_grasp(box, BOX_P, BOX_N, SceneConfig(), ShakeConfig(window_s=0.3))
+        sim, rec = settle_grasp(box, BOX_P, BOX_N, SceneConfig(), ShakeConfig.of(window_s=0.3))
         assert rec["status"] == "settled"
         for u in np.eye(6)[[0, 2, 4]]:
             for m in (0.5, 3.0):

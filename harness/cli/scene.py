@@ -6,42 +6,40 @@ HELP = ("export one grasp as a self-contained MuJoCo scene (open with python -m 
         "mujoco.viewer --mjcf DIR/scene.xml)")
 
 
-def register(sub) -> None:
-    from dataclasses import fields
-
+def owners():
+    """(owner, config class) of the scene's flags: every [simulation] key of the scene and
+    its hand (harness.cli.flags)."""
     from harness.sim.hand import HandConfig
     from harness.sim.scene import SceneConfig
-    scene_d = {f.name: f.default for f in fields(SceneConfig)}
-    grip_d = {f.name: f.default for f in fields(HandConfig)}["grip_force_n"]
+    return (("scene", SceneConfig), ("hand", HandConfig))
+
+
+def register(sub) -> None:
+    from harness.cli.flags import add_flags
     p = sub.add_parser("scene", help=HELP)
     p.add_argument("--object", required=True, help="built-in name or mesh path")
     p.add_argument("--grasps", required=True, help="grasp CSV")
     p.add_argument("--index", type=int, required=True, help="row of the grasp (0-based)")
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--scale", type=float, default=1.0, help="mesh scale to metres (1)")
-    p.add_argument("--density", type=float, default=None,
-                   help=f"kg/m^3 (default {scene_d['density']})")
-    p.add_argument("--mu", type=float, default=None,
-                   help=f"sim friction (default {scene_d['mu']})")
-    p.add_argument("--grip-force", type=float, default=None,
-                   help=f"N per fingertip (default {grip_d})")
+    add_flags(p.add_argument_group("the scene (the sweep's [simulation] keys of the same "
+                                   "names; reasons: docs/protocol.md)"), owners())
     p.set_defaults(handler=run)
 
 
 def run(args) -> int:
     from pathlib import Path
 
+    from harness.cli.flags import given
     from harness.core.errors import OutputError
     from harness.experiment import pipeline
     from harness.geometry.decomposition import CoacdParams, decompose
     from harness.geometry.loading import load_object
-    from harness.sim.hand import HandConfig
     from harness.sim.protocol import ShakeConfig
-    from harness.sim.scene import SceneConfig, build_scene, export_scene
+    from harness.sim.scene import build_scene, export_scene, scene_of
 
-    kw = {k: v for k, v in (("density", args.density), ("mu", args.mu)) if v is not None}
-    hand = HandConfig(**({"grip_force_n": args.grip_force} if args.grip_force else {}))
-    scene = SceneConfig(hand=hand, **kw)
+    kw = given(args, owners())
+    scene = scene_of(kw["scene"], kw["hand"])
     ShakeConfig().check_scene(scene)
     out = Path(args.out)
     for anc in (out, *out.parents):

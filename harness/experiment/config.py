@@ -14,8 +14,9 @@ their validation errors with the key path. Nothing here repeats a default::
                                             cone_edges
     [metrics]        harness.analytic.metrics.ScoreConfig
     [simulation]     harness.sim.scene.SceneConfig, its hand (harness.sim.hand.HandConfig)
-                     + harness.sim.protocol.ShakeConfig (all but the disturbance fields)
-    [disturbances]   the ShakeConfig fields in harness.sim.protocol.DISTURBANCE_FIELDS
+                     + the ShakeConfig parts TrialConfig, Tolerances, ControllerConfig,
+                     TrialChecks, ExecutionNoise (harness.sim.protocol)
+    [disturbances]   the ShakeConfig parts DisturbanceConfig and GAnswers
     [decomposition]  harness.geometry.decomposition.CoacdParams
     [common_grasp]   harness.planners.common_grasp.CommonGraspConfig (optional; all but
                      mu and seed): the common-grasp search, run into <results>/common/
@@ -57,6 +58,7 @@ from harness.experiment.sections import (
     is_named_object,
     resolve_mesh_path,
     section_fields,
+    shake_parts,
     stage_classes,
 )
 from harness.experiment.toml_io import check_keys, coerce, to_toml, translate_error, type_name
@@ -115,7 +117,7 @@ class ExperimentConfig:
                                    density=self.objects.density)
 
     def shake_config(self, seed: int):
-        return dataclasses.replace(self.shake, seed=int(seed))
+        return self.shake.replace(seed=int(seed))
 
     @property
     def runs_sweep(self) -> bool:
@@ -189,10 +191,10 @@ def config_from_dict(raw: dict[str, Any], base_dir: str | Path = ".") -> Experim
         plan = built["planner"][st["PlanConfig"]]
         built["planner"][st["PlanConfig"]] = plan.replace(time_limit_s=None)
     sim = built["simulation"]
-    shake_kw = _kwargs(sim.get(st["ShakeConfig"])) | _kwargs(
-        built["disturbances"].get(st["ShakeConfig"]))
+    shake_kw = {k: v for sec in ("simulation", "disturbances")
+                for cls in shake_parts(sec) for k, v in _kwargs(built[sec].get(cls)).items()}
     try:
-        shake = st["ShakeConfig"](**shake_kw)
+        shake = st["ShakeConfig"].of(**shake_kw)
     except (HarnessError, TypeError, ValueError) as exc:
         raise translate_error(exc, {k: ("disturbances" if k in disturbance_fields()
                                    else "simulation") for k in shake_kw}) from None
@@ -294,8 +296,8 @@ def _build_section(section: str, raw: dict[str, Any]) -> dict[type, Any]:
     for cls, names in sorted(parts, key=lambda part: part[0].__name__ != "HandConfig"):
         hints = typing.get_type_hints(cls)
         kw = {k: coerce(v, hints[k], f"{section}.{k}") for k, v in raw.items() if k in names}
-        if cls.__name__ == "ShakeConfig":
-            out[cls] = kw
+        if cls in shake_parts(section):
+            out[cls] = kw  # the ShakeConfig is built from both sections' keys
             continue
         if cls.__name__ == "SceneConfig" and hand is not None:
             kw["hand"] = hand

@@ -136,7 +136,6 @@ OWNED: dict[str, frozenset[str]] = {
     "PlanConfig": frozenset({"strategy", "mu", "cone_edges"}),
     "ScoreConfig": frozenset({"mu", "cone_edges", "seed", "torsion_m"}),  # torsion_m: the scene's,
     "SceneConfig": frozenset({"mu", "density"}),
-    "ShakeConfig": frozenset({"seed"}),
     "CommonGraspConfig": frozenset({"mu", "seed"}),  # [friction]'s one mu, [sweep]'s seed
 }
 
@@ -152,6 +151,12 @@ def stage_classes() -> dict[str, type]:
     return {"PlanConfig": PlanConfig, "ScoreConfig": ScoreConfig, "SceneConfig": SceneConfig,
             "HandConfig": HandConfig, "ShakeConfig": ShakeConfig, "CoacdParams": CoacdParams,
             "CommonGraspConfig": CommonGraspConfig}
+
+
+def shake_parts(section: str) -> list[type]:
+    """The ShakeConfig parts whose keys a TOML section holds, in config.toml's order."""
+    from harness.sim.protocol import PARTS
+    return [cls for _, cls in PARTS if cls.SECTION == section]
 
 
 def disturbance_fields() -> frozenset[str]:
@@ -173,7 +178,9 @@ def section_fields(section: str) -> list[tuple[type, list[str]]]:
         return cls, [f.name for f in dataclasses.fields(cls)
                      if f.name not in skip and keep(f.name)]
 
-    dist = disturbance_fields()
+    def parts(sec: str) -> list[tuple[type, list[str]]]:
+        return [(cls, [f.name for f in dataclasses.fields(cls)]) for cls in shake_parts(sec)]
+
     if section == "planner":
         return [(PlannerSweep, [f.name for f in dataclasses.fields(PlannerSweep)]),
                 settable("PlanConfig")]
@@ -181,9 +188,9 @@ def section_fields(section: str) -> list[tuple[type, list[str]]]:
         return [settable("ScoreConfig")]
     if section == "simulation":  # (SceneConfig.hand is the HandConfig, not a key)
         return [settable("SceneConfig", lambda n: n != "hand"), settable("HandConfig"),
-                settable("ShakeConfig", lambda n: n not in dist)]
+                *parts("simulation")]
     if section == "disturbances":
-        return [settable("ShakeConfig", lambda n: n in dist)]
+        return parts("disturbances")
     if section == "decomposition":
         return [settable("CoacdParams")]
     if section == "common_grasp":

@@ -149,6 +149,8 @@ def _section_values(cfg: Any, section: str) -> list[tuple[str, Any]]:
                "PlanConfig": cfg.plan, "ScoreConfig": cfg.score, "SceneConfig": cfg.scene,
                "HandConfig": cfg.scene.hand, "ShakeConfig": cfg.shake, "CoacdParams": cfg.coacd,
                "CommonGraspConfig": cfg.common_grasp}
+    from harness.sim.protocol import PARTS
+    holders |= {cls.__name__: getattr(cfg.shake, attr) for attr, cls in PARTS}
     items = []
     for cls, names in section_fields(section):
         obj = holders[cls.__name__]

@@ -4,7 +4,7 @@ The simulation touches the convex parts, not the mesh (harness.sim.scene). On sc
 two differ: CoACD's remeshing inflates (contacts planned on the mesh lie 1.0-3.3 mm inside
 the parts of tomato_soup_can and mustard_bottle) and its hulls bridge concavities and
 smooth scan noise (planned normals 7-146 deg off the parts'), so the scene's geometry
-check (ShakeConfig.geometry_tol_m / geometry_tol_deg) marks such grasps
+check (the protocol's geometry_tol_m / geometry_tol_deg) marks such grasps
 ``geometry_mismatch``. Planning on samples of this surface (PlanConfig.surface =
 "collision") plans on what the fingertips can touch.
 

@@ -65,28 +65,31 @@ def world_forces(forces_local: np.ndarray, normals) -> np.ndarray:
     return np.einsum("ik,ikc->ic", forces_local, contact_frames(normals))
 
 
-def model_grip(points, normals, com, rho: float, mu: float, grip_force_n: float, shake,
+def model_grip(points, normals, com, rho: float, mu: float, grip_force_n: float, grip,
                external=None) -> tuple[np.ndarray, bool]:
     """Balanced grip on a given contact model -> (world forces (4, 3) N, balanced).
 
+    grip: the protocol's ControllerConfig (friction use, its fallback, the force bounds).
     external: (6,) known load (N, N m about com) the grip carries too (the weight)."""
-    f, ok = grip_forces(points, normals, com, rho, grip_force_n, mu, shake.friction_use,
-                        shake.grip_force_bounds, external=external)
-    fallback = shake.friction_use_fallback
-    if not ok and fallback > shake.friction_use:
+    f, ok = grip_forces(points, normals, com, rho, grip_force_n, mu, grip.friction_use,
+                        grip.grip_force_bounds, external=external)
+    fallback = grip.friction_use_fallback
+    if not ok and fallback > grip.friction_use:
         # A grasp whose internal forces need more than friction_use of the cones (a small
         # eps: the set of balanced internal forces is thin) gets a grip with a smaller
         # margin instead of the unbalanced equal squeeze, which would push it out of the
         # hand before any disturbance; every grasp balanced at friction_use keeps its grip.
         f, ok = grip_forces(points, normals, com, rho, grip_force_n, mu, fallback,
-                            shake.grip_force_bounds, external=external)
+                            grip.grip_force_bounds, external=external)
     return world_forces(f, normals), ok
 
 
-def commanded_grip(controller: str, points, normals, com, rho: float, mu: float,
-                   grip_force_n: float, shake, grasp_key: int,
+def commanded_grip(grip, points, normals, com, rho: float, mu: float,
+                   grip_force_n: float, seed: int, grasp_key: int,
                    external=None) -> tuple[np.ndarray, bool]:
-    """The grip a controller commands before touching -> (world forces (4, 3) N, balanced).
+    """The grip ``grip.controller`` commands before touching -> (world forces (4, 3) N,
+    balanced). grip: the protocol's ControllerConfig; seed, grasp_key: the noisy
+    controller's stream (the protocol's seed, the grasp's key).
 
     ``measured`` starts like ``equal`` (the shake replaces it at first touch). ``balanced``
     for ``equal``: whether equal normal forces happen to be in equilibrium. external: the
@@ -95,13 +98,13 @@ def commanded_grip(controller: str, points, normals, com, rho: float, mu: float,
     grip_force_n: the hand's mean normal force per fingertip, N.
     """
     g = grip_force_n
-    if controller in ("equal", "measured"):
+    if grip.controller in ("equal", "measured"):
         n_in = -np.asarray(normals, float)
         f = g * n_in
         r = np.asarray(points, float) - np.asarray(com, float)
         net = np.r_[f.sum(0), np.cross(r, f).sum(0) / rho]
         return f, bool(np.linalg.norm(net) <= 1e-9 * g)
-    if controller == "noisy":
-        points, normals, com, mu = perturbed_model(points, normals, com, mu, shake.noise_sigmas,
-                                                   shake.seed, grasp_key)
-    return model_grip(points, normals, com, rho, mu, g, shake, external)
+    if grip.controller == "noisy":
+        points, normals, com, mu = perturbed_model(points, normals, com, mu,
+                                                   grip.noise_sigmas, seed, grasp_key)
+    return model_grip(points, normals, com, rho, mu, g, grip, external)

@@ -26,7 +26,7 @@ def disturbance_directions(shake: ShakeConfig, grasp_id: int) -> tuple[np.ndarra
     then the six gravity directions (``GRAVITY_LABELS``: force axes, magnitude = the
     object's weight, DexGraspNet's test).
     """
-    use_axes, k, grav = parse_directions(shake.directions)
+    use_axes, k, grav = parse_directions(shake.disturbance.directions)
     dirs, labels = [], []
     eye = np.eye(6)
     if use_axes:

@@ -78,17 +78,6 @@ class Execution:
                 "execution_tilt_deg": float(np.max(self.tilt_deg))}
 
 
-def noise_sigmas(shake) -> tuple[float, float, float, float]:
-    """(position m, approach deg, pose m, pose deg) of a ShakeConfig."""
-    return (shake.execution_noise_position_m, shake.execution_noise_approach_deg,
-            shake.execution_noise_pose_m, shake.execution_noise_pose_deg)
-
-
-def noise_on(shake) -> bool:
-    """Whether trials carry an execution index: any σ > 0 or more than one execution."""
-    return int(shake.executions) > 1 or any(s > 0 for s in noise_sigmas(shake))
-
-
 def execution_rng(seed: int, grasp_key: int, execution: int) -> np.random.Generator:
     """The Generator of execution ``execution`` of grasp ``grasp_key``."""
     return np.random.default_rng(np.random.SeedSequence(
@@ -114,7 +103,7 @@ def draw_execution(points, normals, com, shake, planes, grasp_key: int,
     """Draw execution ``execution`` of the planned grasp (points (4, 3), outward normals
     (4, 3), object frame) and land it on the collision parts ``planes``
     (harness.geometry.collision.part_planes). σ's and seed from ``shake`` (ShakeConfig)."""
-    s_pos, s_app, s_pose_m, s_pose_deg = noise_sigmas(shake)
+    s_pos, s_app, s_pose_m, s_pose_deg = shake.execution.sigmas
     rng = execution_rng(shake.seed, grasp_key, execution)
     # Every stream drawn whatever the σ's (fixed order), so one σ leaves the others alone.
     z_t = rng.standard_normal(3)

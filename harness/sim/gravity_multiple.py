@@ -54,12 +54,12 @@ def force_axes() -> np.ndarray:
 
 def enabled(shake) -> bool:
     """Whether any g feature runs (then the trial table has ``G_TRIAL_COLUMNS``)."""
-    return bool(shake.g_multiples) or shake.shake_amplitude_g > 0
+    return bool(shake.g.g_multiples) or shake.g.shake_amplitude_g > 0
 
 
 def check_scene(shake, scene) -> None:
     """The g multiple needs gravity off (module docstring): one line naming the fix."""
-    if shake.g_multiples and scene.gravity:
+    if shake.g.g_multiples and scene.gravity:
         raise ConfigError("g_multiples = true needs gravity = false: the body force k m g "
                           "along each axis is the whole load (with gravity on, -z would "
                           "carry k + 1 g); set [simulation] gravity = false")
@@ -87,8 +87,8 @@ def bisect_g(sim, u: np.ndarray, weight: float, shake):
     """Largest multiple of ``weight`` (grip units) held along ``u`` in [0, g_max], rising
     steps at ``g_rise_rate`` -> (lo g, hi g or NaN, result at lo or None, result at hi or
     None)."""
-    return bisect(lambda k: sim.trial(u, k * weight, "step", rise_rate=shake.g_rise_rate),
-                  shake.g_max, shake.g_iters)
+    return bisect(lambda k: sim.trial(u, k * weight, "step", rise_rate=shake.g.g_rise_rate),
+                  shake.g.g_max, shake.g.g_iters)
 
 
 def g_rows(rows, sim, weight: float, caps_g: np.ndarray, shake, failed_rec=None,
@@ -98,7 +98,7 @@ def g_rows(rows, sim, weight: float, caps_g: np.ndarray, shake, failed_rec=None,
     record of a grasp that did not settle (its rows are not run: ``not_run(rec)``, NaN
     multiples: the outcome was decided before any load, it is not "0 g")."""
     axes = force_axes()
-    if shake.g_multiples:
+    if shake.g.g_multiples:
         for i, u in enumerate(axes):
             if failed_rec is not None:
                 _add(rows, G_LABELS[i], u, 0.0, not_run(failed_rec), math.nan,
@@ -109,7 +109,7 @@ def g_rows(rows, sim, weight: float, caps_g: np.ndarray, shake, failed_rec=None,
             res = bisection_record(res_lo, res_hi, sim.steps - steps0)
             brk = math.nan if res_hi is None else hi * weight
             _add(rows, G_LABELS[i], u, lo * weight, res, brk, (lo, hi, caps_g[i]), "step")
-    amp = shake.shake_amplitude_g
+    amp = shake.g.shake_amplitude_g
     if amp > 0:
         for i, u in enumerate(axes):
             res = not_run(failed_rec) if failed_rec is not None \

@@ -20,8 +20,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from harness.core import validate
 from harness.core.errors import ConfigError
+from harness.core.params import check, param
 
 FINGERS = ("compliant", "force")
 # The largest servo omega*dt accepted: position-servo stiffness is integrated explicitly
@@ -42,26 +42,27 @@ class HandConfig:
     normal stiffness, x the compliant one.
     """
 
-    grip_force_n: float = 10.0
-    finger: str = "compliant"
-    fingertip_radius_m: float = 0.005
-    finger_mass_kg: float = 0.05
-    squeeze_depth_m: float = 0.01
-    tangent_stiffness_ratio: float = 3.0
-    finger_damping_ratio: float = 1.0
-    finger_force_limit_ratio: float = 3.0
-    force_finger_stiffness_ratio: float = 8.0
+    SECTION = "simulation"
+    grip_force_n: float = param(10.0, "mean normal force per fingertip", unit="N", lo=0.0,
+                                hi=1000.0, lo_open=True, flag="--grip-force")
+    finger: str = param("compliant", "finger model", choices=FINGERS)
+    fingertip_radius_m: float = param(0.005, "fingertip sphere radius", unit="m", lo=0.0,
+                                      hi=0.05, lo_open=True)
+    finger_mass_kg: float = param(0.05, "mass of each fingertip body", unit="kg", lo=0.0,
+                                  hi=100.0, lo_open=True)
+    squeeze_depth_m: float = param(0.01, "depth of the compliant normal target inside the "
+                                   "surface", unit="m", lo=0.0, hi=0.1, lo_open=True)
+    tangent_stiffness_ratio: float = param(3.0, "tangential / compliant normal stiffness",
+                                           lo=0.0, hi=100.0, lo_open=True)
+    finger_damping_ratio: float = param(1.0, "joint damping, fraction of critical", lo=0.0,
+                                        hi=100.0)
+    finger_force_limit_ratio: float = param(3.0, "per-finger servo force limit",
+                                            unit="x grip", lo=1.0, hi=1000.0, lo_open=True)
+    force_finger_stiffness_ratio: float = param(8.0, "the force finger's normal stiffness, "
+                                                "x the compliant one", lo=1.0, hi=1000.0)
 
     def __post_init__(self) -> None:
-        validate.real(self, "grip_force_n", 0.0, 1000.0, lo_open=True)
-        validate.choice(self, "finger", FINGERS)
-        validate.real(self, "fingertip_radius_m", 0.0, 0.05, lo_open=True)
-        validate.real(self, "finger_mass_kg", 0.0, 100.0, lo_open=True)
-        validate.real(self, "squeeze_depth_m", 0.0, 0.1, lo_open=True)
-        validate.real(self, "tangent_stiffness_ratio", 0.0, 100.0, lo_open=True)
-        validate.real(self, "finger_damping_ratio", 0.0, 100.0)
-        validate.real(self, "finger_force_limit_ratio", 1.0, 1000.0, lo_open=True)
-        validate.real(self, "force_finger_stiffness_ratio", 1.0, 1000.0)
+        check(self)
 
     @property
     def compliant_kp_n_per_m(self) -> float:

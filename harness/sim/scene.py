@@ -34,8 +34,9 @@ import numpy as np
 
 from harness.analytic.grip import contact_frames
 from harness.analytic.soft_finger import DEFAULT_TORSION_M
-from harness.core import defaults, validate
+from harness.core import defaults
 from harness.core.errors import ConfigError, SimulationError
+from harness.core.params import check, param
 from harness.sim.hand import HandConfig
 
 N_FINGERS = 4
@@ -92,49 +93,50 @@ class SceneConfig:
     (MuJoCo's geom ``friction[1]``; unused by point contacts, whose friction[1] stays 0).
     """
 
-    mu: float = defaults.MU              # sliding friction in the sim
-    density: float = defaults.DENSITY    # kg/m^3 for the object's mass in the sim
-    timestep_s: float = 0.002
-    gravity: bool = False                # protocol: off, the disturbance is the load
+    SECTION = "simulation"
+    mu: float = param(defaults.MU, "sliding friction of tip-object contacts in the sim",
+                      lo=0.0, hi=10.0)
+    density: float = param(defaults.DENSITY, "the object's density in the sim",
+                           unit="kg/m^3", lo=0.0, hi=1e5, lo_open=True)
+    timestep_s: float = param(0.002, "MuJoCo timestep", unit="s", lo=0.0, hi=0.01,
+                              lo_open=True)
+    gravity: bool = param(False, "MuJoCo gravity (-z) during settle and trials")
     hand: HandConfig = field(default_factory=HandConfig)
-    impratio: float = 30.0
-    noslip_iterations: int = 10          # with impratio 30: creep < 0.1 deg/s, 0.1 mm/s (docs)
-    cone: str = "elliptic"
-    condim: int = 3
-    integrator: str = "implicitfast"
-    solver_iterations: int = 100
-    solver_tolerance: float = 1e-8
-    contact_timeconst_s: float = 0.005   # solref[0]; >= 2 timesteps (MuJoCo's stability rule)
-    contact_dampratio: float = 1.0       # solref[1]
-    contact_solimp: tuple[float, ...] = (0.95, 0.99, 0.001, 0.5, 2.0)
-    weld_timeconst_s: float = 0.01
-    weld_solimp: tuple[float, ...] = (0.99, 0.999, 0.001, 0.5, 2.0)
-    contact_model: str = "point"         # point: condim 3 as the point metrics; soft: 4
-    torsion_m: float = DEFAULT_TORSION_M  # soft: twist <= torsion_m x normal force (docs)
+    impratio: float = param(30.0, "MuJoCo impratio (friction / normal stiffness)", lo=1.0,
+                            hi=1000.0)
+    noslip_iterations: int = param(10, "MuJoCo noslip iterations", lo=0, hi=1000)
+    cone: str = param("elliptic", "MuJoCo friction cone", choices=CONES)
+    condim: int = param(3, "MuJoCo contact dimension (fits contact_model)", lo=1, hi=6,
+                        allowed="1, 3 (point) or 4 (soft)")
+    integrator: str = param("implicitfast", "MuJoCo integrator", choices=INTEGRATORS)
+    solver_iterations: int = param(100, "MuJoCo solver iterations", lo=1, hi=10000)
+    solver_tolerance: float = param(1e-8, "MuJoCo solver tolerance", lo=0.0, hi=1.0)
+    contact_timeconst_s: float = param(0.005, "contacts' solref[0] (>= 2 timesteps)",
+                                       unit="s", lo=0.0, hi=1.0, lo_open=True)
+    contact_dampratio: float = param(1.0, "contacts' solref[1]", lo=0.0, hi=10.0,
+                                     lo_open=True)
+    contact_solimp: tuple[float, ...] = param(
+        (0.95, 0.99, 0.001, 0.5, 2.0), "contacts' solimp (dmin, dmax, width, midpoint, power)",
+        allowed="5 numbers, 0 < dmin <= dmax < 1, width > 0")
+    weld_timeconst_s: float = param(0.01, "the hold weld's solref[0] (>= 2 timesteps)",
+                                    unit="s", lo=0.0, hi=1.0, lo_open=True)
+    weld_solimp: tuple[float, ...] = param(
+        (0.99, 0.999, 0.001, 0.5, 2.0), "the hold weld's solimp",
+        allowed="5 numbers, 0 < dmin <= dmax < 1, width > 0")
+    contact_model: str = param("point", "point (condim 3, as the point metrics) or soft "
+                               "(condim 4, torsional friction)",
+                               choices=lambda: tuple(CONTACT_MODELS))
+    torsion_m: float = param(DEFAULT_TORSION_M, "soft contacts: twist <= torsion_m x normal "
+                             "force", unit="m", lo=0.0, hi=0.1)
 
     def __post_init__(self) -> None:
-        validate.real(self, "mu", 0.0, 10.0)
-        validate.real(self, "density", 0.0, 1e5, lo_open=True)
-        validate.real(self, "timestep_s", 0.0, 0.01, lo_open=True)
-        if not isinstance(self.gravity, (bool, np.bool_)):
-            raise ConfigError(f"gravity = {self.gravity!r} must be true or false")
-        object.__setattr__(self, "gravity", bool(self.gravity))
+        check(self)
         if not isinstance(self.hand, HandConfig):
             raise ConfigError(f"hand must be a HandConfig, got {type(self.hand).__name__}")
-        validate.real(self, "impratio", 1.0, 1000.0)
-        validate.integer(self, "noslip_iterations", 0, 1000)
-        validate.choice(self, "cone", CONES)
-        validate.integer(self, "condim", 1, 6)
         if self.condim not in (1, 3, 4, 6):
             raise ConfigError(f"condim = {self.condim} must be 1, 3, 4 or 6 (MuJoCo)")
-        validate.choice(self, "integrator", INTEGRATORS)
-        validate.integer(self, "solver_iterations", 1, 10000)
-        validate.real(self, "solver_tolerance", 0.0, 1.0)
-        validate.real(self, "contact_timeconst_s", 0.0, 1.0, lo_open=True)
-        validate.real(self, "contact_dampratio", 0.0, 10.0, lo_open=True)
         _solimp(self, "contact_solimp")
         _solimp(self, "weld_solimp")
-        validate.real(self, "weld_timeconst_s", 0.0, 1.0, lo_open=True)
         for name in ("contact_timeconst_s", "weld_timeconst_s"):
             if getattr(self, name) < 2 * self.timestep_s:
                 raise ConfigError(f"{name} = {getattr(self, name)} must be >= 2 x timestep_s "
@@ -147,8 +149,6 @@ class SceneConfig:
     def _check_contact_model(self) -> None:
         """contact_model names the physics, condim is MuJoCo's encoding of it: they must
         agree (one error naming both keys and the fix, never a silent override)."""
-        validate.choice(self, "contact_model", tuple(CONTACT_MODELS))
-        validate.real(self, "torsion_m", 0.0, 0.1)
         allowed = CONTACT_MODELS[self.contact_model]
         if self.condim not in allowed:
             need = " or ".join(str(c) for c in allowed)
@@ -170,6 +170,15 @@ def condim_of(contact_model: str) -> int:
     """The condim a contact model is simulated with (point 3, soft 4): what a config that
     names only the contact model gets."""
     return CONTACT_MODELS[contact_model][-1]
+
+
+def scene_of(scene_keys: dict, hand_keys: dict) -> SceneConfig:
+    """A SceneConfig from the keys given (a command's flags), the rest defaults; the
+    contact model alone is a complete setting (it brings its condim), as in a sweep."""
+    if "contact_model" in scene_keys and "condim" not in scene_keys \
+            and scene_keys["contact_model"] in CONTACT_MODELS:
+        scene_keys = scene_keys | {"condim": condim_of(scene_keys["contact_model"])}
+    return SceneConfig(hand=HandConfig(**hand_keys), **scene_keys)
 
 
 def with_contact_model(scene: SceneConfig, contact_model: str) -> SceneConfig:

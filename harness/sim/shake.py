@@ -56,7 +56,7 @@ from harness.sim import gravity_multiple
 from harness.sim.contact_geometry import geometry_agreement
 from harness.sim.controllers import commanded_grip
 from harness.sim.disturbances import GRAVITY_LABELS, disturbance_directions, scaled_wrench
-from harness.sim.execution import EXECUTION_COLUMNS, draw_execution, noise_on, noise_sigmas
+from harness.sim.execution import EXECUTION_COLUMNS, draw_execution
 from harness.sim.frame import sim_frame
 from harness.sim.profiles import get_profile
 from harness.sim.protocol import CAPACITY_COLUMNS, ShakeConfig
@@ -128,12 +128,12 @@ def _settle(frame, points, normals, scene: SceneConfig, shake: ShakeConfig, gras
     external = None
     if scene.gravity:
         external = np.r_[0.0, 0.0, -GRAVITY_MPS2 * float(sobj.mass), 0.0, 0.0, 0.0]
-    forces, balanced = commanded_grip(shake.controller, points, normals, com, rho, scene.mu,
-                                      scene.hand.grip_force_n, shake, grasp_key, external)
+    forces, balanced = commanded_grip(shake.grip, points, normals, com, rho, scene.mu,
+                                      scene.hand.grip_force_n, shake.seed, grasp_key, external)
     if execution is not None:
         forces = execution.forces(forces)
     sim = GraspSim(model, info, scene, shake, forces, balanced, rho)
-    measured = (com, rho, scene.mu, external) if shake.controller == "measured" else None
+    measured = (com, rho, scene.mu, external) if shake.grip.controller == "measured" else None
     return sim, sim.settle(measured)
 
 
@@ -142,18 +142,18 @@ def _capacities(points, normals, com, rho, mu, dirs, scene, shake) -> dict[str, 
 
     L1 (sum of normal forces <= 1) x 4: a compliant grip keeps the total normal force near
     4 x grip; Linf (each <= 1) x finger_force_limit_ratio: each finger's bound in grip
-    units. A capacity left out of ``shake.capacities`` is NaN (the column stays).
+    units. A capacity left out of ``shake.trial.capacities`` is NaN (the column stays).
     """
     from harness.analytic.capacity import circular_capacities, direction_capacity
     scale = {"l1": 4.0, "linf": scene.hand.finger_force_limit_ratio}
     # the circular columns in one interior-point batch (both models share its set-up)
     circ = [model for name, (model, cone) in CAPACITY_COLUMNS.items()
-            if cone == "circular" and name in shake.capacities]
+            if cone == "circular" and name in shake.trial.capacities]
     solved = (circular_capacities(np.asarray(points, float)[None], np.asarray(normals, float)[None],
                                   com, rho, mu, dirs, models=tuple(circ)) if circ else {})
     out = {}
     for name, (model, cone) in CAPACITY_COLUMNS.items():
-        if name not in shake.capacities:
+        if name not in shake.trial.capacities:
             out[f"capacity_{name}"] = np.full(len(dirs), math.nan)
             continue
         if cone == "circular":
@@ -203,7 +203,7 @@ def trial_columns(shake: ShakeConfig) -> list[str]:
     with a g feature on the gravity-multiple columns last (both off: neither set of columns)."""
     # the g columns only when a g feature ran: a table without it has no g columns
     extra = list(gravity_multiple.G_TRIAL_COLUMNS) if gravity_multiple.enabled(shake) else []
-    if not noise_on(shake):
+    if not shake.execution.on:
         return list(TRIAL_COLUMNS) + extra
     return (TRIAL_COLUMNS[:1] + ["execution"] + TRIAL_COLUMNS[1:] + list(EXECUTION_COLUMNS)
             + extra)
@@ -250,20 +250,20 @@ def _grasp_rows(frame, grasps, g: int, scene: SceneConfig, shake: ShakeConfig,
         GRAVITY_MPS2) if gravity_multiple.enabled(shake) else None
     dist, ang = geometry_agreement(pts, nrm, planes)
     i_d = int(np.argmax(np.abs(dist)))
-    base = {"grasp_id": gid, "controller": shake.controller, "finger": scene.hand.finger,
-            "profile": shake.profile, "geometry_distance_m": float(dist[i_d]),
+    base = {"grasp_id": gid, "controller": shake.grip.controller, "finger": scene.hand.finger,
+            "profile": shake.disturbance.profile, "geometry_distance_m": float(dist[i_d]),
             "geometry_angle_deg": float(np.max(ang))}
     # CoACD's errors grow with the object: the distance limit is relative past ~10 cm
-    geo_tol_m = max(shake.geometry_tol_m, shake.geometry_tol_rho * rho)
-    mismatch = np.max(np.abs(dist)) > geo_tol_m or np.max(ang) > shake.geometry_tol_deg
-    if not noise_on(shake):
+    geo_tol_m = max(shake.tolerances.geometry_tol_m, shake.tolerances.geometry_tol_rho * rho)
+    mismatch = np.max(np.abs(dist)) > geo_tol_m or np.max(ang) > shake.tolerances.geometry_tol_deg
+    if not shake.execution.on:
         return _execution_rows(frame, pts, nrm, gid, base, caps, dirs, labels, mismatch,
                                scene, shake, None, caps_g)
     rows = []
     # all σ 0 with K > 1: K runs of the planned contacts (the projection is never called:
     # they land where planned, the approach is the planned normal)
-    drawn = any(s > 0 for s in noise_sigmas(shake)) and not mismatch
-    for e in range(shake.executions):
+    drawn = any(s > 0 for s in shake.execution.sigmas) and not mismatch
+    for e in range(shake.execution.executions):
         ex = draw_execution(pts, nrm, com, shake, planes, gid, e) if drawn else None
         ex_cols = ex.columns() if ex is not None else (
             dict.fromkeys(EXECUTION_COLUMNS, math.nan) if mismatch else
@@ -294,7 +294,7 @@ def _execution_rows(frame, pts, nrm, gid: int, base: dict, caps, dirs, labels,
     base.update({k: rec[k] for k in _SETTLE_KEYS})
     base["settled"] = not failed
     rows = _Rows(base, caps, scene.hand.grip_force_n, rho)
-    if shake.control_trial:
+    if shake.disturbance.control_trial:
         res = _not_run(rec) if failed else sim.trial(np.zeros(6), 0.0, "step")
         rows.add(CONTROL_LABEL, np.zeros(6), 0.0, res, math.nan, None, control=True)
     weight = float(sobj.mass) * GRAVITY_MPS2 / scene.hand.grip_force_n        # grip units
@@ -313,7 +313,7 @@ def _rows_not_run(rows: _Rows, rec: dict, label: str, u, di: int, weight: float,
                   shake: ShakeConfig) -> None:
     """The rows a direction would have had, for a grasp whose trials are not run."""
     mags = (weight,) if label in GRAVITY_LABELS \
-        else get_profile(shake.profile).planned_magnitudes(shake)
+        else get_profile(shake.disturbance.profile).planned_magnitudes(shake)
     for mag in mags:
         rows.add(label, u, mag, _not_run(rec), math.nan, di)
 
@@ -323,9 +323,9 @@ def _direction_rows(rows: _Rows, sim: GraspSim, label: str, u, di: int, weight: 
     """The trials along one direction of a settled grasp (see :func:`shake_grasps`): a
     gravity direction's one trial at the weight, else the profile's rows."""
     if label in GRAVITY_LABELS:
-        rows.add(label, u, weight, sim.trial(u, weight, shake.profile), math.nan, di)
+        rows.add(label, u, weight, sim.trial(u, weight, shake.disturbance.profile), math.nan, di)
     else:
-        get_profile(shake.profile).direction_rows(rows, sim, label, u, di, shake)
+        get_profile(shake.disturbance.profile).direction_rows(rows, sim, label, u, di, shake)
 
 
 def _not_run(rec: dict) -> dict:

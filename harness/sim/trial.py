@@ -38,8 +38,10 @@ class _Watch:
     """
 
     def __init__(self, c: ShakeConfig):
-        self.tol_t, self.tol_r, self.tol_s = c.translation_tol_m, c.rotation_tol_deg, c.slip_tol_m
-        self.leave_t, self.leave_r = c.leave_factor * self.tol_t, c.leave_factor * self.tol_r
+        tol, leave = c.tolerances, c.checks.leave_factor
+        self.tol_t, self.tol_r, self.tol_s = \
+            tol.translation_tol_m, tol.rotation_tol_deg, tol.slip_tol_m
+        self.leave_t, self.leave_r = leave * self.tol_t, leave * self.tol_r
         self.thresholds = ((self.tol_t, self.leave_t), (self.tol_r, self.leave_r),
                            (self.tol_s,))
         self.max_t = self.max_r = self.max_pen = self.max_slip = self.max_f = 0.0
@@ -97,7 +99,7 @@ class GraspSim:
         self.steps = 0
         self.set_grip(forces_world, balanced)
         self.limit = self.hand.force_limit_n
-        self.jam_n = shake.jam_force_ratio * self.limit
+        self.jam_n = shake.tolerances.jam_force_ratio * self.limit
         self.kp_n = self.hand.kp_normal_n_per_m
         self.kp_t = self.hand.kp_tangent_n_per_m
         self.normal_err_deg = math.nan
@@ -137,8 +139,8 @@ class GraspSim:
         w = d.xmat[body].reshape(3, 3) @ ang
         lin = v[:3] + np.array([w[1] * arm[2] - w[2] * arm[1], w[2] * arm[0] - w[0] * arm[2],
                                 w[0] * arm[1] - w[1] * arm[0]])
-        return bool(math.sqrt(float(lin @ lin)) > self.c.max_speed_mps
-                    or math.sqrt(float(ang @ ang)) > self.c.max_angular_speed_rad_s
+        return bool(math.sqrt(float(lin @ lin)) > self.c.checks.max_speed_mps
+                    or math.sqrt(float(ang @ ang)) > self.c.checks.max_angular_speed_rad_s
                     or self._warnings() > 0)
 
     def _penetration(self) -> float:
@@ -203,12 +205,12 @@ class GraspSim:
 
     def _normal_ctrl(self, frac: float, depth: np.ndarray) -> np.ndarray:
         """Normal servo targets at approach fraction ``frac``: from -gap to depth."""
-        gap = self.c.approach_gap_m
+        gap = self.c.trial.approach_gap_m
         return -gap + frac * (gap + depth)
 
     def _chunks(self, n: int) -> bool:
         """Step n steps in chunks; True when the state went bad."""
-        chunk = self.c.check_every_steps
+        chunk = self.c.checks.check_every_steps
         done = 0
         while done < n:
             k = min(chunk, n - done)
@@ -235,7 +237,7 @@ class GraspSim:
         d.eq_active[self.info.weld] = 0  # release: from here the grasp alone holds the object
         d.xfrc_applied[:] = 0.0
         if not unstable:
-            unstable = self._chunks(int(round(self.c.settle_s / self.sc.timestep_s)))
+            unstable = self._chunks(int(round(self.c.trial.settle_s / self.sc.timestep_s)))
         return self._settle_record(com0, quat0, unstable)
 
     def _start_welded(self) -> tuple[np.ndarray, np.ndarray]:
@@ -248,7 +250,7 @@ class GraspSim:
         # grasp was planned.
         d.xfrc_applied[:] = 0.0
         d.xfrc_applied[self.body, :3] = -m.opt.gravity * float(m.body_mass[self.body])
-        d.qpos[info.finger_qpos[:, 0]] = -self.c.approach_gap_m
+        d.qpos[info.finger_qpos[:, 0]] = -self.c.trial.approach_gap_m
         mj.mj_forward(m, d)
         return self._pose()
 
@@ -256,10 +258,10 @@ class GraspSim:
         """Ramp the normal targets from the gap to ``depth``; True when the state went bad."""
         d, c = self.d, self.c
         act_n = self.info.finger_actuators[:, 0]
-        n_app = max(1, int(round(c.approach_s / self.sc.timestep_s)))
+        n_app = max(1, int(round(c.trial.approach_s / self.sc.timestep_s)))
         done = 0
         while done < n_app:
-            k = min(c.check_every_steps, n_app - done)
+            k = min(c.checks.check_every_steps, n_app - done)
             d.ctrl[act_n] = self._normal_ctrl((done + k) / n_app, depth)
             self._run(k)
             done += k
@@ -277,7 +279,7 @@ class GraspSim:
         n_meas = np.where(touch[:, None], -nrm, 0.0)     # outward
         if np.all(touch):
             fw, ok = model_grip(p_meas, n_meas, measured[0], measured[1], measured[2],
-                                self.hand.grip_force_n, self.c, measured[3])
+                                self.hand.grip_force_n, self.c.grip, measured[3])
             self.set_grip(fw, ok)
             depth = self.forces[:, 0] / self.kp_n
         return depth
@@ -288,12 +290,12 @@ class GraspSim:
         d, c = self.d, self.c
         act_n = self.info.finger_actuators[:, 0]
         act_t = self.info.finger_actuators[:, 1:].ravel()
-        chunk = c.check_every_steps
+        chunk = c.checks.check_every_steps
         d.ctrl[act_n] = self._normal_ctrl(1.0, depth)
         offset = (self.forces[:, 1:] / self.kp_t).ravel()     # tangential targets
         # Squeeze: ramp the tangential targets during the first half (the tips stick by
         # friction, so the springs build the planned tangential forces), then hold.
-        n_sq = int(round(c.squeeze_s / self.sc.timestep_s))
+        n_sq = int(round(c.trial.squeeze_s / self.sc.timestep_s))
         n_ramp = max(1, n_sq // 2)
         done = 0
         n_fix = (3 * n_sq) // 4
@@ -306,8 +308,8 @@ class GraspSim:
                 # Clamped to force_correction_max_m: it fixes a sub-mm sink, it must not
                 # drive a tip that aims 1 cm off the surface into contact.
                 err = self.forces[:, 0] - self.finger_normal_forces()
-                step = np.clip(err / self.kp_n, -c.force_correction_max_m,
-                               c.force_correction_max_m)
+                step = np.clip(err / self.kp_n, -c.grip.force_correction_max_m,
+                               c.grip.force_correction_max_m)
                 d.ctrl[act_n] = d.ctrl[act_n] + step
                 fixed = True
             k = min(chunk, n_sq - done, max(1, n_fix - done) if not fixed else chunk)
@@ -333,14 +335,15 @@ class GraspSim:
             if np.any(ok):
                 cos = np.clip(np.sum(nrm[ok] * n_plan[ok], axis=1), -1, 1)
                 self.normal_err_deg = float(np.degrees(np.arccos(cos)).max())
-        tol_t = max(c.settle_translation_tol_m, c.settle_translation_tol_rho * self.rho)
+        tol = c.tolerances
+        tol_t = max(tol.settle_translation_tol_m, tol.settle_translation_tol_rho * self.rho)
         if unstable:
             status = "settle_unstable"
         elif np.any(forces > self.jam_n):
             status = "jammed"
-        elif tr > tol_t or rot > c.settle_rotation_tol_deg:
+        elif tr > tol_t or rot > tol.settle_rotation_tol_deg:
             status = "settle_failed"
-        elif np.any(forces < c.min_contact_force_ratio * self.forces[:, 0]):
+        elif np.any(forces < c.grip.min_contact_force_ratio * self.forces[:, 0]):
             status = "no_contact"
         else:
             status = "settled"
@@ -370,14 +373,14 @@ class GraspSim:
         unit_w = scaled_wrench(direction, 1.0, self.hand.grip_force_n, self.rho)
         dt = self.sc.timestep_s
         n, n_rise = prof.schedule(c, dt, magnitude,
-                                  c.step_rise_rate if rise_rate is None else rise_rate)
+                                  c.disturbance.step_rise_rate if rise_rate is None else rise_rate)
         chunk = prof.chunk_steps(c)
         watch = _Watch(c)
         # Early exit (under a load, after the rise): the outcome is decided once no
         # threshold still uncrossed can be reached in the rest of the window at
         # early_exit_safety x the fastest rate seen over the last two checks.
-        quiet = c.early_exit and prof.early_exit and magnitude > 0
-        n_quiet = n_rise + int(round(c.early_exit_min_s / dt))
+        quiet = c.trial.early_exit and prof.early_exit and magnitude > 0
+        n_quiet = n_rise + int(round(c.trial.early_exit_min_s / dt))
         done = 0
         d.xfrc_applied[:] = 0.0
         first = prof.initial_load(magnitude, n_rise)
@@ -390,7 +393,7 @@ class GraspSim:
             done += k
             # Pose and slip after every chunk (the ramp's break needs them); the costlier
             # checks (blow-up, tip forces, penetration) every check_every_steps and at the end.
-            every = c.check_every_steps
+            every = c.checks.check_every_steps
             full = done >= n or (done // every) != ((done - k) // every)
             if full and self._bad():
                 self._blown_or_thrown(watch)
@@ -482,7 +485,7 @@ class GraspSim:
             both = np.maximum(rates, watch.last_rates) if two else rates
             watch.last_rates = rates
             if two and done >= n_quiet:
-                reach = c.early_exit_safety * both * (n - done) * dt
+                reach = c.trial.early_exit_safety * both * (n - done) * dt
                 now = watch.now
                 top = (watch.max_t, watch.max_r, watch.max_slip)
                 decided = all(top[i] >= thr or now[i] + reach[i] < thr

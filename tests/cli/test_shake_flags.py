@@ -30,17 +30,14 @@ def _shake_parser():
 
 
 def _flag_fields() -> dict[str, str]:
-    """{flag: the config field it sets} of `harness shake`: the hand-named flags through
-    the command's tables, the generated ones by their destination (owner__field)."""
-    from harness.cli.shake import _CHOICES, _FLAGS
-    named = {flag: field for flag, _, field, _, _ in _FLAGS + _CHOICES}
-    named |= {"--magnitudes": "magnitudes", "--gravity": "gravity"}
+    """{flag: the config field it sets} of `harness shake`, by each flag's destination
+    (owner__field; --seed is ShakeConfig.seed)."""
     out = {}
     for action in _shake_parser()._actions:
         flag = next(o for o in action.option_strings if o.startswith("--"))
         if flag[2:].replace("-", "_") in OWN:
             continue
-        out[flag] = named[flag] if flag in named else action.dest.split("__")[1]
+        out[flag] = action.dest.split("__")[-1]
     return out
 
 
@@ -54,8 +51,24 @@ def test_every_simulation_and_disturbance_key_has_its_flag_and_the_reverse():
     assert fields - keys == set(), f"flags that are no TOML key: {fields - keys}"
     every = ({f.name for f in dataclasses.fields(SceneConfig)} - {"hand"}
              | {f.name for f in dataclasses.fields(HandConfig)}
-             | {f.name for f in dataclasses.fields(ShakeConfig)})
+             | set(ShakeConfig().keys()) | {"seed"})
     assert fields == every
+
+
+def test_the_scene_command_has_a_flag_for_every_key_of_the_scene_and_its_hand():
+    sub = build_parser("scene")._subparsers._group_actions[0].choices["scene"]
+    dests = {a.dest.split("__")[-1] for a in sub._actions if "__" in a.dest}
+    keys = {n for cls, names in section_fields("simulation")
+            if cls in (SceneConfig, HandConfig) for n in names} | {"mu", "density"}
+    assert dests == keys
+
+
+def test_every_flag_help_names_its_key_unit_and_default():
+    for action in _shake_parser()._actions:
+        if "__" not in action.dest:
+            continue
+        key = action.dest.split("__")[1]
+        assert f"] {key})" in action.help and "default " in action.help, action.help
 
 
 def test_the_soft_contacts_and_the_answers_in_g_run_from_the_command_line(tmp_path):
@@ -66,8 +79,8 @@ def test_the_soft_contacts_and_the_answers_in_g_run_from_the_command_line(tmp_pa
         "--no-control-trial", "--capacities", "--directions", "gravity", "--window", "0.2"])
     scene, shake = configs_from_args(args)
     assert (scene.contact_model, scene.condim, scene.torsion_m) == ("soft", 4, 0.002)
-    assert shake.g_multiples and shake.g_max == 4.0 and shake.g_iters == 2
-    assert shake.capacities == () and shake.control_trial is False
+    assert shake.g.g_multiples and shake.g.g_max == 4.0 and shake.g.g_iters == 2
+    assert shake.trial.capacities == () and shake.disturbance.control_trial is False
     grasps = tmp_path / "pinch.csv"
     write_grasps(GraspSet(np.full((1, 4), -1), BOX_P[None], BOX_N[None], object="box"),
                  grasps)

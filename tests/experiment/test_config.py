@@ -87,7 +87,7 @@ def test_config_error_names_key_and_starts_no_work(tmp_path, capsys, extra, repl
 def test_valid_config_round_trips_through_resolved_toml(tmp_path):
     cfg = load_config(_write(tmp_path, "[simulation]\nwindow_s = 0.25\n", replace=(
         "max_iterations = 10", "max_iterations = 10\niterations = {random4sp = 40}")))
-    assert cfg.shake.window_s == 0.25
+    assert cfg.shake.trial.window_s == 0.25
     assert cfg.plan_config("random4sp", 0.5).max_iterations == 40
     assert cfg.plan_config("uniform", 0.5).max_iterations == 10
     assert cfg.scene.hand.grip_force_n > 0 and cfg.scene.timestep_s > 0  # defaults filled in

@@ -52,9 +52,9 @@ def _grasps(*pairs) -> GraspSet:
 
 def test_zero_sigma_executions_are_todays_trials_bitwise(box):
     gs = _grasps((SYM_P, SYM_N), (EDGE_P, EDGE_N))
-    today = shake_grasps(box, gs, SceneConfig(), ShakeConfig(**FAST))
+    today = shake_grasps(box, gs, SceneConfig(), ShakeConfig.of(**FAST))
     assert list(today.columns) == TRIAL_COLUMNS       # feature off: no new columns
-    twice = shake_grasps(box, gs, SceneConfig(), ShakeConfig(**FAST, executions=2))
+    twice = shake_grasps(box, gs, SceneConfig(), ShakeConfig.of(**FAST, executions=2))
     assert list(twice.columns) == (["grasp_id", "execution"] + TRIAL_COLUMNS[1:]
                                    + list(EXECUTION_COLUMNS))
     assert (twice.execution_offset_m == 0).all()
@@ -66,12 +66,12 @@ def test_zero_sigma_executions_are_todays_trials_bitwise(box):
 
 def test_noise_is_seeded_and_changes_the_trials(box, planes):
     gs = _grasps((SYM_P, SYM_N))
-    cfg = ShakeConfig(**FAST, **SMALL, execution_noise_pose_m=0.0005,
+    cfg = ShakeConfig.of(**FAST, **SMALL, execution_noise_pose_m=0.0005,
                       execution_noise_pose_deg=1.0, executions=2, seed=3)
     a = shake_grasps(box, gs, SceneConfig(), cfg)
     b = shake_grasps(box, gs, SceneConfig(), cfg)
     pd.testing.assert_frame_equal(a, b, check_exact=True)
-    today = shake_grasps(box, gs, SceneConfig(), ShakeConfig(**FAST, seed=3))
+    today = shake_grasps(box, gs, SceneConfig(), ShakeConfig.of(**FAST, seed=3))
     for e in (0, 1):
         moved = a[a.execution == e].settle_translation_m.to_numpy()
         assert np.all(np.isfinite(moved))
@@ -96,7 +96,7 @@ def test_landed_tips_lie_on_the_parts_with_the_requested_sigmas(box, planes):
     com = box.center_mass
 
     def draws(**sig):
-        cfg = ShakeConfig(**sig)
+        cfg = ShakeConfig.of(**sig)
         return [draw_execution(SYM_P, SYM_N, com, cfg, planes, 11, e) for e in range(n_draw)]
 
     # landing: on the surface (signed distance ~0), offsets in the face plane with σ per axis
@@ -138,7 +138,7 @@ def test_rotation_matrix_is_rodrigues():
 def test_face_centre_grasp_keeps_holding_where_a_near_edge_grasp_misses(box, planes):
     gs = _grasps((SYM_P, SYM_N), (EDGE_P, EDGE_N))
     k = 8
-    cfg = ShakeConfig(**FAST, **SMALL, executions=k, seed=1)
+    cfg = ShakeConfig.of(**FAST, **SMALL, executions=k, seed=1)
     tr = shake_grasps(box, gs, SceneConfig(), cfg)
     dist = tr[~tr.control]
     held = dist.groupby(["grasp_id", "execution"]).held.all()

@@ -84,7 +84,7 @@ def test_translation_leaves_every_trial_bitwise_equal(box):
     """10 grasps x 12 axes x 2 magnitudes = 240 trials in the user's frame and translated
     by (1.5, -0.8, 0.6) m: the same statuses and held flags, measurements equal."""
     obj, dec, gs = box
-    shake = ShakeConfig(magnitudes=MAGS, control_trial=False)
+    shake = ShakeConfig.of(magnitudes=MAGS, control_trial=False)
     a = shake_grasps(obj, gs, SceneConfig(), shake, dec)
     o2, d2, g2 = _moved(obj, dec, gs, np.eye(3), SHIFT)
     b = shake_grasps(o2, g2, SceneConfig(), shake, d2)
@@ -103,7 +103,7 @@ def test_translation_leaves_every_trial_bitwise_equal(box):
 def _rotated_outcomes(obj, dec, gs, rot, count: int):
     """Per grasp x axis x magnitude: (status, held) with the object, its parts, the grasp
     and every disturbance direction (force and torque parts) rotated by ``rot``."""
-    shake = ShakeConfig(magnitudes=MAGS, control_trial=False)
+    shake = ShakeConfig.of(magnitudes=MAGS, control_trial=False)
     dirs, _ = disturbance_directions(shake, 0)
     out = []
     for g in range(count):
@@ -138,7 +138,7 @@ def test_rotating_object_grasps_and_directions_together_keeps_the_outcomes(box, 
     t = np.array([(a[2], b[2]) for a, b in zip(ref, got, strict=True) if a[1]])
     assert np.all(np.isfinite(t))
     dt = np.abs(t[:, 0] - t[:, 1])
-    tol = ShakeConfig().translation_tol_m
+    tol = ShakeConfig().tolerances.translation_tol_m
     if exact:
         assert dt.max() < 1e-12
     else:

@@ -50,7 +50,7 @@ def strong(box):
     """The FC pinch at mu 0.5: bracket [0, 40] g, 5 halvings (1.25 g), steps rising at
     2 grip/s: 4x cheaper than the default 0.5 and, on this grasp, the same brackets on
     all six axes (docs/protocol.md, "Answers in physical units")."""
-    return shake_grasps(box, _one(BOX_P, BOX_N), SceneConfig(), ShakeConfig(
+    return shake_grasps(box, _one(BOX_P, BOX_N), SceneConfig(), ShakeConfig.of(
         **BASE, g_multiples=True, g_max=40.0, g_iters=5, g_rise_rate=2.0))
 
 
@@ -89,7 +89,7 @@ def test_with_execution_noise_the_multiple_is_the_median_over_settled_executions
     """K executions are K attempts that land differently: each axis's g_hold is the median
     of the settled executions' multiples, g_shake_held the fraction of settled executions
     that held all six shakes (not the first execution's values)."""
-    shake = ShakeConfig(**BASE, g_multiples=True, g_max=40.0, g_iters=6, g_rise_rate=2.0,
+    shake = ShakeConfig.of(**BASE, g_multiples=True, g_max=40.0, g_iters=6, g_rise_rate=2.0,
                         shake_amplitude_g=17.0, executions=5,
                         execution_noise_position_m=0.003, execution_noise_approach_deg=8.0)
     df = shake_grasps(box, _one(BOX_P, BOX_N), SceneConfig(), shake)
@@ -118,7 +118,7 @@ def test_with_execution_noise_the_multiple_is_the_median_over_settled_executions
 
 def test_friction_only_downwards_holds_less_than_one_g(box):
     """At mu 0.02 nothing but friction holds the pinch against -z: 0.68 g analytic."""
-    df = shake_grasps(box, _one(BOX_P, BOX_N), SceneConfig(mu=WEAK_MU), ShakeConfig(
+    df = shake_grasps(box, _one(BOX_P, BOX_N), SceneConfig(mu=WEAK_MU), ShakeConfig.of(
         **BASE, g_multiples=True, g_max=2.0, g_iters=5))
     mz = df[df.direction == "g_mz"].iloc[0]
     assert mz.g_capacity == pytest.approx(4 * WEAK_MU * 10 / (box.mass * GRAVITY_MPS2),
@@ -134,7 +134,7 @@ def test_with_gravity_on_a_grasp_under_one_g_never_settles_so_gravity_is_off(box
     at mu 0.02 (0.68 g) cannot hold its own weight through the settle, so its answer
     below 1 g would be `settle_failed`, not a number; at mu 0.03 (1.02 g) it settles. With
     gravity off the same grasp settles and its multiple is measured (previous test)."""
-    shake = ShakeConfig(**BASE)
+    shake = ShakeConfig.of(**BASE)
     for mu, gravity, status in ((WEAK_MU, True, "settle_failed"), (0.03, True, "settled"),
                                 (WEAK_MU, False, "settled")):
         _, rec = settle_grasp(box, BOX_P, BOX_N, SceneConfig(mu=mu, gravity=gravity), shake)
@@ -143,7 +143,7 @@ def test_with_gravity_on_a_grasp_under_one_g_never_settles_so_gravity_is_off(box
 
 def test_bisection_is_consistent_the_multiple_holds_and_one_step_more_fails(box):
     """Re-run from the same settled state: the reported multiple holds, + resolution fails."""
-    shake = ShakeConfig(**BASE, g_multiples=True, g_max=2.0, g_iters=4)
+    shake = ShakeConfig.of(**BASE, g_multiples=True, g_max=2.0, g_iters=4)
     scene = SceneConfig(mu=WEAK_MU)
     sim, rec = settle_grasp(box, BOX_P, BOX_N, scene, shake)
     assert rec["status"] == "settled"
@@ -151,7 +151,7 @@ def test_bisection_is_consistent_the_multiple_holds_and_one_step_more_fails(box)
     u = gm.force_axes()[5]                                   # -z
     lo, hi, res_lo, res_hi = gm.bisect_g(sim, u, weight, shake)
     assert 0 < lo < hi == pytest.approx(lo + 2.0 / 2**4)
-    rise = shake.g_rise_rate
+    rise = shake.g.g_rise_rate
     assert sim.trial(u, lo * weight, "step", rise_rate=rise)["held"]
     assert not sim.trial(u, hi * weight, "step", rise_rate=rise)["held"]
     assert sim.trial(u, 0.5 * lo * weight, "step", rise_rate=rise)["held"]   # monotone below
@@ -160,7 +160,7 @@ def test_bisection_is_consistent_the_multiple_holds_and_one_step_more_fails(box)
 def test_two_g_shake_at_3_hz_survives_along_x_not_along_z(box):
     """One config: 2 g at 3 Hz. The weak pinch holds 34 g along x (normal forces) and
     0.68 g along z (friction): it survives the x shakes and not the z ones."""
-    df = shake_grasps(box, _one(BOX_P, BOX_N), SceneConfig(mu=WEAK_MU), ShakeConfig(
+    df = shake_grasps(box, _one(BOX_P, BOX_N), SceneConfig(mu=WEAK_MU), ShakeConfig.of(
         **BASE, profile="shake", shake_amplitude_g=2.0, shake_frequency_hz=3.0,
         window_s=0.4))
     rows = df[df.direction.isin(gm.SHAKE_LABELS)].set_index("direction")
@@ -179,7 +179,7 @@ def test_tips_on_the_top_face_never_settle_their_own_outcome_not_zero_g(box):
     p = np.array([[0.03, 0.02, 0.02], [0.03, -0.02, 0.02], [-0.03, 0.02, 0.02],
                   [-0.03, -0.02, 0.02]])
     n = np.tile([0.0, 0.0, 1.0], (4, 1))
-    df = shake_grasps(box, _one(p, n), SceneConfig(), ShakeConfig(**BASE, g_multiples=True))
+    df = shake_grasps(box, _one(p, n), SceneConfig(), ShakeConfig.of(**BASE, g_multiples=True))
     rows = df[df.direction.isin(gm.G_LABELS)]
     assert not rows.settled.any() and rows.g_multiple.isna().all()
     assert set(rows.status) <= {"settle_failed", "settle_unstable", "no_contact", "jammed"}
@@ -190,16 +190,16 @@ def test_tips_on_the_top_face_never_settle_their_own_outcome_not_zero_g(box):
 
 def test_config_defaults_off_and_gravity_on_refused(box):
     c = ShakeConfig()
-    assert not gm.enabled(c) and c.shake_amplitude_g == 0.0
+    assert not gm.enabled(c) and c.g.shake_amplitude_g == 0.0
     with pytest.raises(ConfigError, match="gravity = false"):
         shake_grasps(box, _one(BOX_P, BOX_N), SceneConfig(gravity=True),
-                     ShakeConfig(**BASE, g_multiples=True))
+                     ShakeConfig.of(**BASE, g_multiples=True))
     for bad in (dict(g_max=0.0), dict(g_iters=0), dict(g_rise_rate=-1.0),
                 dict(shake_amplitude_g=-2.0), dict(g_multiples="yes")):
         with pytest.raises(ConfigError):
-            ShakeConfig(**bad)
+            ShakeConfig.of(**bad)
     # off: the trial table has exactly today's columns
-    df = shake_grasps(box, _one(BOX_P, BOX_N), SceneConfig(), ShakeConfig(**BASE,
+    df = shake_grasps(box, _one(BOX_P, BOX_N), SceneConfig(), ShakeConfig.of(**BASE,
                                                                           window_s=0.05))
     assert list(df.columns) == TRIAL_COLUMNS
 

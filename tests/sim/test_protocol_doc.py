@@ -30,8 +30,8 @@ def _table_names() -> list[str]:
 
 
 def test_parameter_table_matches_the_configs():
-    fields = {f.name for c in (ShakeConfig, SceneConfig, HandConfig)
-              for f in dataclasses.fields(c)} - {"hand"}  # (SceneConfig.hand: the HandConfig)
+    fields = ({f.name for c in (SceneConfig, HandConfig) for f in dataclasses.fields(c)}
+              - {"hand"}) | set(ShakeConfig().keys()) | {"seed"}  # (hand: the HandConfig)
     names = _table_names()
     assert len(names) == len(set(names)), "a parameter has two rows"
     rows = set(names)
@@ -45,3 +45,26 @@ def test_the_profiles_line_names_every_registered_profile():
     from harness.sim.profiles import PROFILES
     line = next(ln for ln in DOC.read_text().splitlines() if ln.startswith("* **Profiles**"))
     assert f"`{' | '.join(PROFILES)}`" in line, (line, list(PROFILES))
+
+
+def section_classes(section: str) -> list[type]:
+    """The configs whose declared fields are a TOML section's keys, in config.toml's order
+    of their fields (the scene and its hand, then the protocol's parts)."""
+    from harness.sim.protocol import PARTS
+    scene = [SceneConfig, HandConfig] if section == "simulation" else []
+    return scene + [cls for _, cls in PARTS if cls.SECTION == section]
+
+
+def test_the_reference_tables_are_the_declarations():
+    """docs/protocol.md's "Parameter reference" tables are harness.core.params'
+    markdown_table of each section's configs: default, unit, allowed values and help come
+    from the one declaration of each field (the TOML checks, the flags and --help read the
+    same one). To refresh after a change: print(markdown_table(section_classes(s)))."""
+    from harness.core.params import markdown_table
+    text = DOC.read_text()
+    for section in ("simulation", "disturbances"):
+        table = markdown_table(section_classes(section))
+        begin, end = f"<!-- parameters [{section}]: generated -->", "<!-- end -->"
+        assert begin in text, f"docs/protocol.md lacks the marker {begin}"
+        got = text.split(begin, 1)[1].split(end, 1)[0].strip()
+        assert got == table, f"[{section}] table differs; regenerate it:\n{table}"

@@ -88,7 +88,7 @@ def test_fingertips_start_outside_and_collide_only_with_the_object():
     assert_arrays_close(centres, BOX_P + cfg.hand.fingertip_radius_m * BOX_N, atol=1e-12)
     # At the approach start (approach_gap_m out along the normal) nothing touches.
     from harness.sim.protocol import ShakeConfig
-    data.qpos[info.finger_qpos[:, 0]] = -ShakeConfig().approach_gap_m
+    data.qpos[info.finger_qpos[:, 0]] = -ShakeConfig().trial.approach_gap_m
     mujoco.mj_forward(model, data)
     assert data.ncon == 0
     # Collision filter: tip-tip pairs never collide, tip-object pairs do.

@@ -18,7 +18,7 @@ from harness.core.testing import assert_arrays_close, assert_finite
 from harness.geometry.loading import load_object
 from harness.sim.disturbances import AXIS_LABELS, disturbance_directions
 from harness.sim.hand import HandConfig
-from harness.sim.protocol import ShakeConfig
+from harness.sim.protocol import ControllerConfig, ShakeConfig
 from harness.sim.scene import SceneConfig
 from harness.sim.shake import CONTROL_LABEL, TRIAL_COLUMNS, settle_grasp, shake_grasps
 
@@ -37,7 +37,7 @@ def score_grasps(points, normals, com, rho, mu=0.5):
 
 
 def _shake(obj, gs, scene=None, **shake):
-    return shake_grasps(obj, gs, scene or SceneConfig(), ShakeConfig(**shake))
+    return shake_grasps(obj, gs, scene or SceneConfig(), ShakeConfig.of(**shake))
 
 
 def _disturbed(df):
@@ -174,7 +174,7 @@ def test_fingertips_1cm_off_the_surface_never_hold(box):
 def test_same_inputs_give_identical_tables(box):
     gs = GraspSet(np.full((2, 4), -1), np.stack([BOX_P, AXIS_P]), np.stack([BOX_N, BOX_N]),
                   grasp_ids=np.array([7, 3]))
-    cfg = ShakeConfig(magnitudes=(0.5,), directions="axes+random:2", seed=11)
+    cfg = ShakeConfig.of(magnitudes=(0.5,), directions="axes+random:2", seed=11)
     a = shake_grasps(box, gs, SceneConfig(), cfg)
     b = shake_grasps(box, gs, SceneConfig(), cfg)
     pd.testing.assert_frame_equal(a, b, check_exact=True)
@@ -186,13 +186,13 @@ def test_same_inputs_give_identical_tables(box):
 
 
 def test_random_directions_are_unit_and_seeded():
-    cfg = ShakeConfig(directions="axes+random:50", seed=5)
+    cfg = ShakeConfig.of(directions="axes+random:50", seed=5)
     u, labels = disturbance_directions(cfg, 4)
     assert u.shape == (62, 6) and labels[:12] == list(AXIS_LABELS) and labels[12] == "r0"
     assert_arrays_close(np.linalg.norm(u, axis=1), np.ones(62), rtol=1e-12)
     u2, _ = disturbance_directions(cfg, 4)
     assert np.array_equal(u, u2)
-    u3, _ = disturbance_directions(ShakeConfig(directions="axes+random:50", seed=6), 4)
+    u3, _ = disturbance_directions(ShakeConfig.of(directions="axes+random:50", seed=6), 4)
     assert not np.allclose(u[12:], u3[12:])
 
 
@@ -270,23 +270,23 @@ def test_config_is_validated_with_the_field_named():
     with pytest.raises(ConfigError, match="mu"):
         SceneConfig(mu=-1)
     with pytest.raises(ConfigError, match="controller"):
-        ShakeConfig(controller="psychic")
+        ShakeConfig.of(controller="psychic")
     with pytest.raises(ConfigError, match="finger"):
         HandConfig(finger="tentacle")
     with pytest.raises(ConfigError, match="grip_force_n"):
         HandConfig(grip_force_n=0.0)
     with pytest.raises(ConfigError, match="profile"):
-        ShakeConfig(profile="wobble")
+        ShakeConfig.of(profile="wobble")
     with pytest.raises(ConfigError, match="mode"):
-        ShakeConfig(profile="ramp", mode="bisect")
+        ShakeConfig.of(profile="ramp", mode="bisect")
     with pytest.raises(ConfigError, match="directions"):
-        ShakeConfig(directions="sideways")
+        ShakeConfig.of(directions="sideways")
     with pytest.raises(ConfigError, match="random:K"):
-        ShakeConfig(directions="random:0")
+        ShakeConfig.of(directions="random:0")
     with pytest.raises(ConfigError, match="mode"):
-        ShakeConfig(mode="wiggle")
+        ShakeConfig.of(mode="wiggle")
     with pytest.raises(ConfigError, match="magnitudes"):
-        ShakeConfig(magnitudes=())
+        ShakeConfig.of(magnitudes=())
     with pytest.raises(ConfigError, match="squeeze_depth_m"):
         SceneConfig(hand=HandConfig(squeeze_depth_m=1e-5))  # kp = 1e6 N/m: omega dt > 1.5
     with pytest.raises(ConfigError, match="squeeze_depth_m"):  # fine at 10 N, not at 1 kN
@@ -364,13 +364,13 @@ def test_capacity_columns_follow_the_config(box):
     lin = every["capacity_l1"]
     assert (every["capacity_l1_circ"] >= lin - 4e-10 - IPM_RTOL * lin).all()
     with pytest.raises(ConfigError, match="capacities"):
-        ShakeConfig(capacities=("l2",))
+        ShakeConfig.of(capacities=("l2",))
 
 
 def test_random_directions_are_bounded():
-    ShakeConfig(directions="random:1000")
+    ShakeConfig.of(directions="random:1000")
     with pytest.raises(ConfigError, match=r"random:K .* \[1, 1000\]"):
-        ShakeConfig(directions="random:10000000")
+        ShakeConfig.of(directions="random:10000000")
 
 
 def test_a_grasp_thrown_out_is_dropped_wherever_the_mesh_origin_lies(box):
@@ -411,7 +411,7 @@ def test_thin_internal_force_set_gets_the_fallback_grip_and_settles(box):
     tight = metrics.score_grasps(p, n, box.center_mass, box.rho,
                                  metrics.ScoreConfig(mu=0.9 * mu, metrics=("l1", "exact")))
     thin = np.flatnonzero(wide.force_closure & ~tight.fc_exact)
-    on, off = ShakeConfig(), ShakeConfig(friction_use_fallback=0.0)
+    on, off = ControllerConfig(), ControllerConfig(friction_use_fallback=0.0)
     found = []
     for g in thin:
         f, ok = model_grip(p[g], n[g], box.center_mass, box.rho, mu, grip, on)

@@ -39,7 +39,7 @@ def l_shape_grasps():
 def _creep(obj, gs, dec, scene: SceneConfig) -> np.ndarray:
     """(G, 4): rotation deg, translation m, largest tip slip m and steps simulated over a
     2 s control trial (fewer steps: the object left early)."""
-    shake = ShakeConfig(window_s=WINDOW_S)
+    shake = ShakeConfig.of(window_s=WINDOW_S)
     out = []
     for g in range(len(gs)):
         sim, rec = settle_grasp(obj, gs.points[g], gs.normals[g], scene, shake, dec,

@@ -38,9 +38,9 @@ def _median_bisect(obj, gs, dec, scene=None, **shake) -> float:
     """Median over settled grasps x axes of the bisection bracket's midpoint (x grip)."""
     kw = dict(mode="bisect", bisect_iters=7, control_trial=False)
     kw.update(shake)
-    df = shake_grasps(obj, gs, scene or SceneConfig(), ShakeConfig(**kw), dec)
+    df = shake_grasps(obj, gs, scene or SceneConfig(), ShakeConfig.of(**kw), dec)
     assert df.settled.all()
-    hi = df.break_magnitude.fillna(kw.get("bisect_max", ShakeConfig().bisect_max))
+    hi = df.break_magnitude.fillna(kw.get("bisect_max", ShakeConfig().disturbance.bisect_max))
     mid = 0.5 * (df.magnitude + hi).to_numpy()
     assert np.all(np.isfinite(mid))
     return float(np.median(mid))
@@ -67,9 +67,9 @@ def test_grip_force_leaves_the_median_ramp_break_in_grip_units_within_5pct(name)
     med = {}
     for grip in (5.0, 10.0, 20.0):
         df = shake_grasps(obj, gs, SceneConfig(hand=HandConfig(grip_force_n=grip)),
-                          ShakeConfig(profile="ramp", control_trial=False), dec)
+                          ShakeConfig.of(profile="ramp", control_trial=False), dec)
         assert df.settled.all()
-        med[grip] = float(np.median(df.break_magnitude.fillna(ShakeConfig().ramp_max)))
+        med[grip] = float(np.median(df.break_magnitude.fillna(ShakeConfig().disturbance.ramp_max)))
     assert 0.1 < med[10.0] < 4.0
     assert abs(med[5.0] / med[10.0] - 1) < 0.05, med
     assert abs(med[20.0] / med[10.0] - 1) < 0.05, med

@@ -66,15 +66,15 @@ def box():
 def test_noisy_with_zero_sigmas_is_the_oracle_bitwise(box):
     gs = _fc_grasps(box, 2)
     kw = dict(magnitudes=(0.5,), directions="axes+random:2", seed=3)
-    oracle = shake_grasps(box, gs, SceneConfig(), ShakeConfig(controller="oracle", **kw))
-    zero = shake_grasps(box, gs, SceneConfig(), ShakeConfig(
+    oracle = shake_grasps(box, gs, SceneConfig(), ShakeConfig.of(controller="oracle", **kw))
+    zero = shake_grasps(box, gs, SceneConfig(), ShakeConfig.of(
         controller="noisy", noise_position_m=0.0, noise_normal_deg=0.0, noise_mu=0.0,
         noise_com_m=0.0, **kw))
     assert (zero.controller == "noisy").all()
     pd.testing.assert_frame_equal(oracle.drop(columns="controller"),
                                   zero.drop(columns="controller"), check_exact=True)
     # ... and the default σ's change the commanded grip (the settle record differs).
-    noisy = shake_grasps(box, gs, SceneConfig(), ShakeConfig(controller="noisy", **kw))
+    noisy = shake_grasps(box, gs, SceneConfig(), ShakeConfig.of(controller="noisy", **kw))
     assert not np.array_equal(noisy.grip_force_min_n.to_numpy(),
                               oracle.grip_force_min_n.to_numpy())
 
@@ -82,7 +82,7 @@ def test_noisy_with_zero_sigmas_is_the_oracle_bitwise(box):
 @pytest.mark.parametrize("controller", ["equal", "measured"])
 def test_simple_controllers_hold_the_antipodal_box_grasp(box, controller):
     df = shake_grasps(box, _one(BOX_P, BOX_N), SceneConfig(),
-                      ShakeConfig(controller=controller, magnitudes=(0.1, 0.25)))
+                      ShakeConfig.of(controller=controller, magnitudes=(0.1, 0.25)))
     assert df.settled.all() and df.held.all(), df[~df.held][["direction", "status"]]
     # equal: every tip presses the grip force (within 10 %).
     assert_arrays_close(df.grip_force_min_n.iloc[0], 10.0, rtol=0.1)
@@ -97,8 +97,8 @@ def test_ramp_breaks_at_or_above_the_instantaneous_step_bracket(box):
     measured ramp / bracket midpoint 1.043 to 1.163, median 1.075. (Against steps rising
     at the ramp's rate they agree within 5 %: tests/sim/test_sim_ramp.py.)"""
     gs = _fc_grasps(box, 1, eps_min=0.05)
-    ramp = shake_grasps(box, gs, SceneConfig(), ShakeConfig(profile="ramp", control_trial=False))
-    bis = shake_grasps(box, gs, SceneConfig(), ShakeConfig(mode="bisect", bisect_iters=6,
+    ramp = shake_grasps(box, gs, SceneConfig(), ShakeConfig.of(profile="ramp", control_trial=False))
+    bis = shake_grasps(box, gs, SceneConfig(), ShakeConfig.of(mode="bisect", bisect_iters=6,
                                                            control_trial=False))
     assert ramp.settled.all() and len(ramp) == 12 == len(bis)
     brk_r = ramp.break_magnitude.to_numpy()
@@ -114,9 +114,9 @@ def test_ramp_breaks_at_or_above_the_instantaneous_step_bracket(box):
 
 def _force_vs_compliant(box):
     kw = dict(magnitudes=(1.0,), control_trial=False)
-    comp = shake_grasps(box, _one(BOX_P, BOX_N), SceneConfig(), ShakeConfig(**kw))
+    comp = shake_grasps(box, _one(BOX_P, BOX_N), SceneConfig(), ShakeConfig.of(**kw))
     force = shake_grasps(box, _one(BOX_P, BOX_N), SceneConfig(hand=HandConfig(finger="force")),
-                         ShakeConfig(**kw))
+                         ShakeConfig.of(**kw))
     return comp, force
 
 
@@ -131,7 +131,7 @@ def test_force_finger_holds_where_it_held_and_stays_below_its_limit(box):
     limit = HandConfig().force_limit_n
     assert force.held.sum() >= 10
     assert (force.max_tip_force_n[force.held] <= limit * 1.05).all()
-    assert (force.max_tip_force_n < ShakeConfig().jam_force_ratio * limit).all()
+    assert (force.max_tip_force_n < ShakeConfig().tolerances.jam_force_ratio * limit).all()
     assert (force.status != "jammed").all()
 
 
@@ -160,7 +160,7 @@ def test_force_finger_servo_stays_within_its_limit_and_exceeds_it_only_once_lost
 
     monkeypatch.setattr(GraspSim, "_observe", recorded)
     force = shake_grasps(box, _one(BOX_P, BOX_N), SceneConfig(hand=HandConfig(finger="force")),
-                         ShakeConfig(magnitudes=(1.0,), control_trial=False))
+                         ShakeConfig.of(magnitudes=(1.0,), control_trial=False))
     rec = np.array(checks)
     assert len(rec) >= 12 and np.all(np.isfinite(rec))
     assert rec[:, 1].max() <= limit * (1 + 1e-9)
@@ -173,7 +173,7 @@ def test_force_finger_servo_stays_within_its_limit_and_exceeds_it_only_once_lost
 
 def test_gravity_preset_applies_the_weight_in_six_directions(box):
     df = shake_grasps(box, _one(BOX_P, BOX_N), SceneConfig(),
-                      ShakeConfig(directions="gravity", control_trial=False))
+                      ShakeConfig.of(directions="gravity", control_trial=False))
     assert list(df.direction) == ["+gx", "-gx", "+gy", "-gy", "+gz", "-gz"]
     w = np.linalg.norm(df[["fx", "fy", "fz"]].to_numpy(), axis=1)
     # (the scene frame's mass: its 2**-32 m grid changes it by ~3e-9, harness.sim.frame)
@@ -193,7 +193,7 @@ def test_fc_grasps_settle_on_every_builtin(gravity):
         obj = load_object(name)
         gs = _fc_grasps(obj, 3, collision_surface=True)
         df = shake_grasps(obj, gs, SceneConfig(gravity=gravity),
-                          ShakeConfig(directions="gravity", control_trial=False))
+                          ShakeConfig.of(directions="gravity", control_trial=False))
         per = df.groupby("grasp_id").settled.first()
         assert per.sum() >= 2, (name, df.groupby("grasp_id").status.first().to_dict())
         settled += list(per)
@@ -228,7 +228,7 @@ def test_planned_fc_grasps_settle_on_every_builtin(gravity):
         obj = load_object(name)
         gs = _planned_fc(obj, 6)
         df = shake_grasps(obj, gs, SceneConfig(gravity=gravity),
-                          ShakeConfig(directions="gravity", window_s=0.05, control_trial=False),
+                          ShakeConfig.of(directions="gravity", window_s=0.05, control_trial=False),
                           decompose(obj))
         per = df.groupby("grasp_id").settled.first()
         statuses[name] = df.groupby("grasp_id").status.first().value_counts().to_dict()
@@ -261,7 +261,7 @@ def test_gravity_on_the_box_grasp_settles_without_sag(box):
     """The hold carries the weight and the oracle grip carries it after release: the
     settled box moves < 0.1 mm under gravity (v2 before the fix: ~1-2 mm)."""
     df = shake_grasps(box, _one(BOX_P, BOX_N), SceneConfig(gravity=True),
-                      ShakeConfig(directions="gravity", window_s=0.05, control_trial=False))
+                      ShakeConfig.of(directions="gravity", window_s=0.05, control_trial=False))
     assert df.settled.all()
     assert (df.settle_translation_m < 1e-4).all(), df.settle_translation_m.iloc[0]
 
@@ -280,13 +280,13 @@ def test_step_rise_rate_is_validated_and_lengthens_the_trial(box):
     from harness.core.errors import ConfigError
     for bad in (0.0, -1.0, float("nan")):
         with pytest.raises(ConfigError, match="step_rise_rate"):
-            ShakeConfig(step_rise_rate=bad)
-    assert ShakeConfig().step_rise_rate == float("inf")
+            ShakeConfig.of(step_rise_rate=bad)
+    assert ShakeConfig().disturbance.step_rise_rate == float("inf")
     kw = dict(magnitudes=(0.5,), directions="axes", control_trial=False, window_s=0.2,
               early_exit=False)
-    inst = shake_grasps(box, _one(BOX_P, BOX_N), SceneConfig(), ShakeConfig(**kw))
+    inst = shake_grasps(box, _one(BOX_P, BOX_N), SceneConfig(), ShakeConfig.of(**kw))
     rise = shake_grasps(box, _one(BOX_P, BOX_N), SceneConfig(),
-                        ShakeConfig(step_rise_rate=1.0, **kw))
+                        ShakeConfig.of(step_rise_rate=1.0, **kw))
     # Held trials run the whole window, plus 1.5 * m / rate = 0.75 s of rise (375 steps).
     held = inst.held.to_numpy() & rise.held.to_numpy()
     assert held.sum() >= 10
@@ -301,18 +301,18 @@ def test_early_exit_decides_every_box_trial_as_the_full_window_does(box):
     from harness.core.errors import ConfigError
     for bad in (dict(early_exit=1), dict(early_exit_safety=0.5), dict(early_exit_min_s=-1.0)):
         with pytest.raises(ConfigError, match=next(iter(bad))):
-            ShakeConfig(**bad)
+            ShakeConfig.of(**bad)
     gs = _fc_grasps(box, 2)
     kw = dict(magnitudes=(0.1, 0.5, 1.0, 2.0), capacities=())
-    full = shake_grasps(box, gs, SceneConfig(), ShakeConfig(early_exit=False, **kw))
-    fast = shake_grasps(box, gs, SceneConfig(), ShakeConfig(**kw))
+    full = shake_grasps(box, gs, SceneConfig(), ShakeConfig.of(early_exit=False, **kw))
+    fast = shake_grasps(box, gs, SceneConfig(), ShakeConfig.of(**kw))
     assert full.settled.all()
     assert {"held", "moved", "dropped"} <= set(full.status)
     assert (full.status == fast.status).all() and (full.held == fast.held).all()
     assert (fast.sim_steps <= full.sim_steps).all()
     assert fast.sim_steps.sum() < 0.5 * full.sim_steps.sum()
     ctrl = fast[fast.control]
-    assert (ctrl.sim_steps == round(ShakeConfig().window_s / SceneConfig().timestep_s)).all()
+    assert (ctrl.sim_steps == round(ShakeConfig().trial.window_s / SceneConfig().timestep_s)).all()
     # A held trial's reported maxima come from its shorter window, so they can only be
     # smaller, and here they are within the tolerances by far.
     held = full.held.to_numpy()

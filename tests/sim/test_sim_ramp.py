@@ -35,10 +35,10 @@ def box_grasps():
 
 
 def _ramp_and_bisect(obj, gs, dec):
-    rate = ShakeConfig().ramp_rate
-    ramp = shake_grasps(obj, gs, SceneConfig(), ShakeConfig(profile="ramp",
+    rate = ShakeConfig().disturbance.ramp_rate
+    ramp = shake_grasps(obj, gs, SceneConfig(), ShakeConfig.of(profile="ramp",
                                                             control_trial=False), dec)
-    bis = shake_grasps(obj, gs, SceneConfig(), ShakeConfig(
+    bis = shake_grasps(obj, gs, SceneConfig(), ShakeConfig.of(
         mode="bisect", bisect_iters=6, step_rise_rate=rate, control_trial=False), dec)
     return ramp, bis
 
@@ -54,9 +54,9 @@ def test_ramp_break_lies_in_the_bisect_bracket(ramp_bisect):
     bisection's bracket."""
     ramp, bis = ramp_bisect
     assert ramp.settled.all() and len(ramp) == 120 == len(bis)
-    brk_r = ramp.break_magnitude.fillna(ShakeConfig().ramp_max).to_numpy()
+    brk_r = ramp.break_magnitude.fillna(ShakeConfig().disturbance.ramp_max).to_numpy()
     lo = bis.magnitude.to_numpy()
-    hi = bis.break_magnitude.fillna(ShakeConfig().bisect_max).to_numpy()
+    hi = bis.break_magnitude.fillna(ShakeConfig().disturbance.bisect_max).to_numpy()
     ok = (brk_r >= 0.95 * lo) & (brk_r <= 1.05 * hi)
     assert ok.all(), pd.DataFrame({"dir": bis.direction, "lo": lo, "hi": hi, "ramp": brk_r})[~ok]
 
@@ -66,9 +66,9 @@ def test_ramp_is_close_to_the_bracket_and_cheap(ramp_bisect):
     """The ramp is never below the bracket by more than 5 %, its median relative to the
     bracket's midpoint is within 5 %, and it takes < 1/5 of the bisection's steps."""
     ramp, bis = ramp_bisect
-    brk_r = ramp.break_magnitude.fillna(ShakeConfig().ramp_max).to_numpy()
+    brk_r = ramp.break_magnitude.fillna(ShakeConfig().disturbance.ramp_max).to_numpy()
     lo = bis.magnitude.to_numpy()
-    hi = bis.break_magnitude.fillna(ShakeConfig().bisect_max).to_numpy()
+    hi = bis.break_magnitude.fillna(ShakeConfig().disturbance.bisect_max).to_numpy()
     assert np.all(np.isfinite(brk_r)) and np.all(brk_r >= 0.95 * lo)
     assert abs(np.median(brk_r / (0.5 * (lo + hi))) - 1) < 0.05
     assert ramp.sim_steps.sum() < bis.sim_steps.sum() / 5

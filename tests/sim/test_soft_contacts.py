@@ -95,7 +95,7 @@ def test_pinch_torque_point_drops_soft_holds_below_capacity_and_breaks_at_it(box
     """THE PINCH: torque about the pinch axis. Point contacts drop it at half the soft
     capacity; soft contacts hold 0.5x and drop 2x the analytic capacity, and their
     bisected break lies within 2 % of it (measured: 0.998-1.000)."""
-    shake = ShakeConfig(controller="equal")
+    shake = ShakeConfig.of(controller="equal")
     cap = None
     for model in ("point", "soft"):
         scene = with_contact_model(SceneConfig(), model)
@@ -105,12 +105,12 @@ def test_pinch_torque_point_drops_soft_holds_below_capacity_and_breaks_at_it(box
         for sign in (1.0, -1.0):
             half = sim.trial(sign * TX, 0.5 * cap)
             if model == "point":
-                assert not half["held"] and half["rotation_deg"] > shake.rotation_tol_deg
+                assert not half["held"] and half["rotation_deg"] > shake.tolerances.rotation_tol_deg
                 continue
             assert half["held"] and half["rotation_deg"] < 0.1, half
             double = sim.trial(sign * TX, 2.0 * cap)
-            assert not double["held"] and double["rotation_deg"] > shake.rotation_tol_deg
-    lo, hi, _, _ = bisect(lambda m: sim.trial(TX, m, shake.profile), 2.0 * cap, 7)
+            assert not double["held"] and double["rotation_deg"] > shake.tolerances.rotation_tol_deg
+    lo, hi, _, _ = bisect(lambda m: sim.trial(TX, m, shake.disturbance.profile), 2.0 * cap, 7)
     assert 0.98 * cap <= lo < hi <= 1.02 * cap
 
 
@@ -119,8 +119,8 @@ def test_capacity_column_l1_soft_is_the_pinch_torsion_capacity(box):
     the trial table agrees: the point scene drops +-tx at 0.5x, the soft scene holds."""
     scene = with_contact_model(SceneConfig(), "soft")
     cap = 4.0 * scene.torsion_m / box.rho
-    shake = ShakeConfig(controller="equal", magnitudes=(0.5 * cap,), capacities=("l1", "l1_soft"),
-                        control_trial=False)
+    shake = ShakeConfig.of(controller="equal", magnitudes=(0.5 * cap,),
+                           capacities=("l1", "l1_soft"), control_trial=False)
     from harness.core.grasps import GraspSet
     gs = GraspSet(-np.ones((1, 4), int), PINCH_P[None], PINCH_N[None], object="box")
     rows = {}
@@ -142,7 +142,7 @@ def test_capacity_l1_soft_is_for_the_trial_direction_on_asymmetric_grasps(rng):
     asymmetric grasps (a sign slip shows as capacity_l1 of the opposite direction)."""
     obj = load_object("l_shape")
     s = obj.surface_samples(300, seed=3)
-    shake = ShakeConfig(capacities=("l1", "l1_soft"))
+    shake = ShakeConfig.of(capacities=("l1", "l1_soft"))
     scene = dataclasses.replace(with_contact_model(SceneConfig(), "soft"), torsion_m=0.0)
     dirs = np.vstack([disturbance_directions(shake, 0)[0], rng.normal(size=(20, 6))])
     dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)

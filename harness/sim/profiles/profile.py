@@ -57,11 +57,11 @@ class Profile:
 
     def schedule(self, c, dt: float, magnitude: float, rise_rate: float) -> tuple[int, int]:
         """(steps of the whole trial, steps of its rise) for a load of ``magnitude``."""
-        return max(1, int(round(c.window_s / dt))), 0
+        return max(1, int(round(c.trial.window_s / dt))), 0
 
     def chunk_steps(self, c) -> int:
         """Steps between two load updates (and pose / slip checks)."""
-        return c.profile_update_steps
+        return c.trial.profile_update_steps
 
     def initial_load(self, magnitude: float, n_rise: int) -> float | None:
         """The load set before the first chunk; None: zero until the first update."""
@@ -86,17 +86,19 @@ class Profile:
     def planned_magnitudes(self, shake) -> tuple[float, ...]:
         """The magnitudes of a direction's rows (one row each; bisect: one row, at 0 when
         its trials are not run)."""
-        return tuple(shake.magnitudes) if shake.mode == "fixed" else (0.0,)
+        d = shake.disturbance
+        return tuple(d.magnitudes) if d.mode == "fixed" else (0.0,)
 
     def direction_rows(self, rows, sim, label: str, u, di: int, shake) -> None:
         """Run and record the trials along one direction of a settled grasp (``rows``:
         harness.sim.shake's per-grasp rows)."""
-        if shake.mode == "fixed":
-            for mag in shake.magnitudes:
+        d = shake.disturbance
+        if d.mode == "fixed":
+            for mag in d.magnitudes:
                 rows.add(label, u, mag, sim.trial(u, mag, self.name), math.nan, di)
             return
         steps0 = sim.steps
         lo, hi, res_lo, res_hi = bisect(lambda m: sim.trial(u, m, self.name),
-                                        shake.bisect_max, shake.bisect_iters)
+                                        d.bisect_max, d.bisect_iters)
         res = bisection_record(res_lo, res_hi, sim.steps - steps0)
         rows.add(label, u, lo, res, math.nan if res_hi is None else hi, di)

@@ -14,24 +14,24 @@ class Ramp(Profile):
     bisect_refusal = "a ramp finds the breaking magnitude itself"
 
     def schedule(self, c, dt, magnitude, rise_rate):
-        return max(1, int(math.ceil(c.ramp_max / c.ramp_rate / dt))), 0
+        return max(1, int(math.ceil(c.disturbance.ramp_max / c.disturbance.ramp_rate / dt))), 0
 
     def load(self, c, dt, magnitude, done, k, n_rise):
         # a staircase of profile_update_steps: the value at the chunk's midpoint
-        return k, c.ramp_rate * (done + 0.5 * k) * dt
+        return k, c.disturbance.ramp_rate * (done + 0.5 * k) * dt
 
     def observe(self, watch, c, dt, done):
         # broke: the first check past any tolerance; the load then is the breaking one
         if watch.max_t >= watch.tol_t or watch.max_r >= watch.tol_r \
                 or watch.max_slip >= watch.tol_s:
-            watch.broke, watch.brk = True, c.ramp_rate * done * dt
+            watch.broke, watch.brk = True, c.disturbance.ramp_rate * done * dt
             return True
-        watch.held_mag = c.ramp_rate * done * dt
+        watch.held_mag = c.disturbance.ramp_rate * done * dt
         return False
 
     def held_magnitude(self, watch, c):
         return watch.held_mag if (watch.broke or watch.unstable or watch.jammed) \
-            else c.ramp_max
+            else c.disturbance.ramp_max
 
     def planned_magnitudes(self, shake):
         return (0.0,)

@@ -13,5 +13,5 @@ class Shake(Profile):
 
     def load(self, c, dt, magnitude, done, k, n_rise):
         # a staircase of profile_update_steps: the value at the chunk's midpoint
-        return k, magnitude * math.sin(2 * math.pi * c.shake_frequency_hz
+        return k, magnitude * math.sin(2 * math.pi * c.disturbance.shake_frequency_hz
                                        * (done + 0.5 * k) * dt)

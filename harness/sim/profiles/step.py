@@ -19,7 +19,7 @@ class Step(Profile):
         return n + n_rise, n_rise
 
     def chunk_steps(self, c):
-        return c.check_every_steps  # a constant load: only the checks split the window
+        return c.checks.check_every_steps  # a constant load: only the checks split the window
 
     def initial_load(self, magnitude, n_rise):
         return magnitude if n_rise == 0 else None
@@ -28,7 +28,7 @@ class Step(Profile):
         if done < n_rise:
             # the rise: a staircase of profile_update_steps (the value at the chunk's
             # midpoint), then constant
-            k = min(c.profile_update_steps, n_rise - done)
+            k = min(c.trial.profile_update_steps, n_rise - done)
             x = min(1.0, (done + 0.5 * k) / n_rise)
             return k, magnitude * x * x * (3.0 - 2.0 * x)
         return k, magnitude
