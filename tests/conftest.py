@@ -7,6 +7,11 @@ import os
 import numpy as np
 import pytest
 
+if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
+    # headless, as the harness command does (harness.cli.app.main): the offscreen renderer
+    # through EGL; set before any test imports mujoco, which reads it once
+    os.environ["MUJOCO_GL"] = "egl"
+
 
 @pytest.fixture
 def rng() -> np.random.Generator:

@@ -50,7 +50,13 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    import os
     import warnings
+
+    if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
+        # headless: MuJoCo's offscreen renderer through EGL (harness.sim.render); set
+        # before mujoco is imported, which reads it once
+        os.environ["MUJOCO_GL"] = "egl"
 
     from harness.core.errors import ConfigError, HarnessError, HarnessWarning
     first = (sys.argv[1:] if argv is None else argv)[:1]

@@ -16,12 +16,26 @@ def owners():
 
 def register(sub) -> None:
     from harness.cli.flags import add_flags
+    from harness.sim.disturbances import AXIS_LABELS
     p = sub.add_parser("scene", help=HELP)
     p.add_argument("--object", required=True, help="built-in name or mesh path")
     p.add_argument("--grasps", required=True, help="grasp CSV")
     p.add_argument("--index", type=int, required=True, help="row of the grasp (0-based)")
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--scale", type=float, default=1.0, help="mesh scale to metres (1)")
+    pic = p.add_argument_group("pictures (MuJoCo's offscreen renderer; headless: EGL)")
+    pic.add_argument("--render", metavar="PNG", default=None,
+                     help="also render the grasp after its settle phase to this PNG")
+    pic.add_argument("--video", metavar="GIF", default=None,
+                     help="also run one trial and write it as an animated GIF (and its "
+                          "filmstrip next to it, .png)")
+    pic.add_argument("--direction", default="+fx", choices=AXIS_LABELS,
+                     help="--video: the disturbance axis (default +fx; a minus sign needs =, e.g. "
+                          "--direction=-tz)")
+    pic.add_argument("--magnitude", type=float, default=1.0,
+                     help="--video: the disturbance magnitude, x grip (default 1)")
+    pic.add_argument("--frames", type=int, default=8,
+                     help="--video: frames over the disturbance window (default 8)")
     add_flags(p.add_argument_group("the scene (the sweep's [simulation] keys of the same "
                                    "names; reasons: docs/protocol.md)"), owners())
     p.set_defaults(handler=run)
@@ -66,4 +80,49 @@ def run(args) -> int:
     com = ", ".join(f"{c:.6g}" for c in obj.center_mass)
     print(f"wrote {path} (the simulated scene: origin at the centre of mass, object frame "
           f"point p is at p - ({com}) m); view with: python -m mujoco.viewer --mjcf {path}")
+    if args.render or args.video:
+        _pictures(args, obj, grasps, scene, parts)
     return 0
+
+
+def _pictures(args, obj, grasps, scene, parts) -> None:
+    """--render / --video: settle the grasp as the shake does (the default protocol, the
+    grasp's id as its key) and render it; a machine without a GL context gets one line."""
+    import sys
+    from pathlib import Path
+
+    import numpy as np
+
+    from harness.core.errors import OutputError
+    from harness.sim import render
+    from harness.sim.disturbances import AXIS_LABELS
+    from harness.sim.protocol import ShakeConfig
+    from harness.sim.shake import settle_grasp
+    if args.frames < 2:
+        raise OutputError(f"--frames {args.frames}: give 2 or more (the start and the end)")
+    for flag, name, suffix in (("--render", args.render, ".png"),
+                               ("--video", args.video, ".gif")):
+        if name and Path(name).suffix.lower() != suffix:
+            raise OutputError(f"{flag} {name}: write a {suffix} file (e.g. grasp{suffix})")
+    i = args.index
+    sim, rec = settle_grasp(obj, grasps.points[i], grasps.normals[i], scene, ShakeConfig(),
+                            decomposition=parts, grasp_key=int(grasps.grasp_ids[i]))
+    try:
+        if args.render:
+            render.save_png(render.render_settled(sim), args.render)
+            print(f"wrote {args.render} (settle: {rec['status']})")
+        if args.video:
+            if rec["status"] != "settled":
+                print(f"harness scene: the grasp did not settle ({rec['status']}); no trial "
+                      "to film", file=sys.stderr)
+                return
+            u = np.eye(6)[AXIS_LABELS.index(args.direction) // 2] * (
+                1.0 if args.direction[0] == "+" else -1.0)
+            frames, res = render.film_trial(sim, u, args.magnitude, frames=args.frames)
+            render.save_gif(frames, args.video)
+            strip = Path(args.video).with_suffix(".png")
+            render.save_png(render.filmstrip(frames), strip)
+            print(f"wrote {args.video} and {strip} ({args.direction} at {args.magnitude:g} x "
+                  f"grip: {res['status']})")
+    except render.RenderUnavailable as exc:
+        print(f"harness scene: no pictures: {exc}", file=sys.stderr)

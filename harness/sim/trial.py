@@ -97,6 +97,9 @@ class GraspSim:
         self.state_spec = mujoco.mjtState.mjSTATE_INTEGRATION
         self.state = None
         self.steps = 0
+        # called with this GraspSim after every mj_step chunk (harness.sim.render films a
+        # trial this way); None: nothing, the protocol's steps are the same either way
+        self.observer = None
         self.set_grip(forces_world, balanced)
         self.limit = self.hand.force_limit_n
         self.jam_n = shake.tolerances.jam_force_ratio * self.limit
@@ -118,6 +121,8 @@ class GraspSim:
     def _run(self, nstep: int) -> None:
         self.mj.mj_step(self.m, self.d, nstep)
         self.steps += nstep
+        if self.observer is not None:
+            self.observer(self)
 
     def _pose(self) -> tuple[np.ndarray, np.ndarray]:
         return self.d.xipos[self.body].copy(), self.d.xquat[self.body].copy()

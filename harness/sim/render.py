@@ -1,0 +1,182 @@
+"""Rendered pictures of simulated grasps: MuJoCo's offscreen renderer, headless.
+
+A picture is the scene as MuJoCo simulates it (the object's convex parts, the four
+fingertips, the applied disturbance as arrows), not a drawing of the planned contacts.
+``render_settled`` renders a grasp after its settle phase; ``film_trial`` runs one trial
+and keeps a few frames from its start to its end (``observe``: a callback on the
+GraspSim's steps, so the trial is the same one the shake runs: a frame changes no step);
+``filmstrip`` lays frames side by side, ``save_gif`` writes them as an animation (Pillow,
+a matplotlib dependency: no video codec needed).
+
+Headless machines need an EGL (or OSMesa) GL context: the ``harness`` command sets
+``MUJOCO_GL=egl`` when it is unset and no display is there (harness.cli.__main__). Where
+no context can be made, :class:`RenderUnavailable` says so in one line.
+
+Camera: looking at the object's centre of mass (the scene frame's origin) from azimuth
+90 deg, elevation -50 deg (fingertips on opposite faces both in view), at 3.2 x the
+object's bounding radius plus the fingertips, so every object fills about the same share
+of the frame whatever its size. Arrows: the force
+of the disturbance (red) and its torque (blue, along the torque axis), from just outside
+the object along the load, each scaled so that the grip force (one tip's; the torque: grip
+x rho) is half the object's radius long.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from harness.core.errors import HarnessError
+
+AZIMUTH_DEG, ELEVATION_DEG, DISTANCE_RADII = 90.0, -50.0, 3.2
+FORCE_RGBA = (0.9, 0.1, 0.1, 1.0)
+TORQUE_RGBA = (0.1, 0.3, 0.95, 1.0)
+
+
+class RenderUnavailable(HarnessError):
+    """No offscreen GL context can be made here."""
+
+
+class Painter:
+    """One offscreen renderer for one MuJoCo model (close it, or use ``with``)."""
+
+    def __init__(self, model, width: int = 480, height: int = 360):
+        import mujoco
+        self.mj = mujoco
+        if model.vis.global_.offwidth < width or model.vis.global_.offheight < height:
+            model.vis.global_.offwidth = max(width, model.vis.global_.offwidth)
+            model.vis.global_.offheight = max(height, model.vis.global_.offheight)
+        try:
+            self.r = mujoco.Renderer(model, height, width)
+        except Exception as exc:  # no display, no EGL / OSMesa: one line, the fix
+            raise RenderUnavailable(
+                f"no offscreen GL context ({type(exc).__name__}: {str(exc)[:120]}); on a "
+                "headless machine set MUJOCO_GL=egl (or osmesa) before starting Python") \
+                from None
+        # a brighter headlight than MuJoCo's default (visual only: no physics reads it)
+        model.vis.headlight.ambient[:] = 0.35
+        model.vis.headlight.diffuse[:] = 0.75
+        self.model = model
+        self.cam = mujoco.MjvCamera()
+
+    def __enter__(self) -> Painter:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def close(self) -> None:
+        self.r.close()
+
+    def frame(self, sim, segmentation: bool = False) -> np.ndarray:
+        """(H, W, 3) uint8 RGB of the GraspSim's current state (segmentation: (H, W, 2)
+        int32 object ids and types instead)."""
+        mj, m = self.mj, self.model
+        radius = _radius(m, sim)
+        self.cam.lookat[:] = sim.d.xipos[sim.body]
+        self.cam.distance = DISTANCE_RADII * radius
+        self.cam.azimuth, self.cam.elevation = AZIMUTH_DEG, ELEVATION_DEG
+        self.r.update_scene(sim.d, self.cam)
+        _arrows(mj, self.r.scene, sim, radius)
+        if segmentation:
+            self.r.enable_segmentation_rendering()
+            try:
+                return self.r.render().copy()
+            finally:
+                self.r.disable_segmentation_rendering()
+        return self.r.render().copy()
+
+
+def _radius(model, sim) -> float:
+    """The object's bounding radius plus a fingertip, m (from the object's geoms)."""
+    ids = np.flatnonzero(model.geom_bodyid == sim.body)
+    r = float(np.max(model.geom_rbound[ids] + np.linalg.norm(
+        sim.d.geom_xpos[ids] - sim.d.xipos[sim.body], axis=1))) if len(ids) else 0.05
+    return r + 2.0 * sim.hand.fingertip_radius_m
+
+
+def _arrows(mj, scene, sim, radius: float) -> None:
+    """The applied disturbance (force red, torque blue) as arrows from the com."""
+    w = np.asarray(sim.d.xfrc_applied[sim.body], float)
+    grip = sim.hand.grip_force_n
+    com = np.asarray(sim.d.xipos[sim.body], float)
+    for vec, scale, rgba in ((w[:3], 0.5 * radius / grip, FORCE_RGBA),
+                             (w[3:], 0.5 / (grip * max(sim.rho, 1e-9)) * radius, TORQUE_RGBA)):
+        n = float(np.linalg.norm(vec))
+        if n <= 1e-12 or scene.ngeom >= scene.maxgeom:
+            continue
+        # from just outside the object along the load (an arrow from the com would be
+        # hidden inside it), as long as the load in grip units
+        start = com + vec / n * radius
+        g = scene.geoms[scene.ngeom]
+        mj.mjv_initGeom(g, mj.mjtGeom.mjGEOM_ARROW, np.zeros(3), np.zeros(3), np.zeros(9),
+                        np.asarray(rgba, np.float32))
+        mj.mjv_connector(g, mj.mjtGeom.mjGEOM_ARROW, 0.04 * radius, start,
+                         start + vec * scale)
+        scene.ngeom += 1
+
+
+def render_settled(sim, width: int = 480, height: int = 360) -> np.ndarray:
+    """The settled grasp (call after ``sim.settle``), at rest with no load."""
+    with Painter(sim.m, width, height) as p:
+        return p.frame(sim)
+
+
+def film_trial(sim, direction, magnitude: float, profile: str = "step", frames: int = 6,
+               width: int = 320, height: int = 240, rise_rate: float | None = None):
+    """Run one trial of the settled ``sim`` and keep ``frames`` frames evenly spaced over
+    the disturbance window (the first after its first chunk of steps, the last at the
+    trial's end) -> (list of (H, W, 3) frames, the trial's record). The trial runs its
+    whole window (early exit off: a decided trial would end after 0.1 s; the outcome is
+    the early-exit one, docs/protocol.md v2.1) and the renderer only reads the state, so
+    the record is ``sim.trial``'s with ``early_exit = false``."""
+    if frames < 2:
+        raise ValueError("frames must be >= 2 (the start and the end of the trial)")
+    n_window = max(1, int(round(sim.c.trial.window_s / sim.sc.timestep_s)))
+    every = max(1, n_window // (frames - 1))
+    shots: list[np.ndarray] = []
+    with Painter(sim.m, width, height) as p:
+        start, load = sim.steps, np.zeros(6)
+
+        def observe(s) -> None:
+            load[:] = s.d.xfrc_applied[s.body]
+            done = s.steps - start
+            if len(shots) < frames - 1 and done >= len(shots) * every:
+                shots.append(p.frame(s))
+
+        config, sim.c = sim.c, sim.c.replace(early_exit=False)
+        sim.observer = observe
+        try:
+            rec = sim.trial(direction, magnitude, profile, rise_rate=rise_rate)
+        finally:
+            sim.observer, sim.c = None, config
+        # the trial's end, with the load of its last steps (the trial zeroes it on return)
+        sim.d.xfrc_applied[sim.body] = load
+        shots.append(p.frame(sim))
+        sim.d.xfrc_applied[sim.body] = 0.0
+    return shots, rec
+
+
+def filmstrip(frames, gap: int = 4) -> np.ndarray:
+    """Frames side by side (white gaps) -> one (H, n W + gaps, 3) image."""
+    h = max(f.shape[0] for f in frames)
+    out = []
+    for i, f in enumerate(frames):
+        if i:
+            out.append(np.full((h, gap, 3), 255, np.uint8))
+        out.append(f)
+    return np.concatenate(out, axis=1)
+
+
+def save_png(image: np.ndarray, path) -> None:
+    from PIL import Image
+    Image.fromarray(np.asarray(image, np.uint8)).save(path, format="PNG")
+
+
+def save_gif(frames, path, fps: float = 4.0) -> None:
+    """An animated GIF of the frames (looping), ``fps`` frames per second."""
+    from PIL import Image
+    images = [Image.fromarray(np.asarray(f, np.uint8)) for f in frames]
+    images[0].save(path, format="GIF", save_all=True, append_images=images[1:],
+                   duration=int(math.ceil(1000.0 / fps)), loop=0)

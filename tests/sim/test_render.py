@@ -1,0 +1,118 @@
+"""Rendered pictures of simulated grasps (harness.sim.render): a frame shows the object
+and the fingertips, is the same on every run, and filming a trial changes none of its
+physics."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from harness.geometry.loading import load_object
+from harness.sim import render
+from harness.sim.protocol import ShakeConfig
+from harness.sim.shake import settle_grasp
+
+# the box's antipodal force-closure pinch (tests/sim/test_gravity_multiple.py)
+BOX_P = np.array([[0.05, 0.015, 0.01], [0.05, -0.015, -0.01],
+                  [-0.05, 0.015, -0.01], [-0.05, -0.015, 0.01]])
+BOX_N = np.array([[1.0, 0, 0], [1, 0, 0], [-1, 0, 0], [-1, 0, 0]])
+
+
+@pytest.fixture(scope="module")
+def box():
+    return load_object("box")
+
+
+@pytest.fixture
+def settled(box):
+    sim, rec = settle_grasp(box, BOX_P, BOX_N)
+    assert rec["status"] == "settled"
+    return sim
+
+
+def test_a_frame_shows_the_object_and_the_fingertips(settled):
+    with render.Painter(settled.m, 320, 240) as p:
+        rgb = p.frame(settled)
+        seg = p.frame(settled, segmentation=True)
+    assert rgb.shape == (240, 320, 3) and rgb.dtype == np.uint8
+    ids = set(np.unique(seg[..., 0]).tolist())
+    obj_geoms = set(np.flatnonzero(settled.m.geom_bodyid == settled.body).tolist())
+    tips = [int(g) for g in settled.info.finger_geoms]
+    seen_tips = [g for g in tips if g in ids]
+    assert obj_geoms & ids, "the object is not in the frame"
+    assert len(seen_tips) >= 3, f"fingertips in view: {seen_tips} of {tips}"
+    # the object covers a fair share of the frame (the camera scales with its size), and
+    # its pixels carry its colour (warm: red > blue), the tips' their own
+    obj_px = np.isin(seg[..., 0], list(obj_geoms)) & (seg[..., 1] == 5)  # mjOBJ_GEOM
+    assert 0.05 < obj_px.mean() < 0.8
+    assert (rgb[obj_px][:, 0].astype(int) - rgb[obj_px][:, 2]).mean() > 30
+    for g in seen_tips:
+        px = rgb[(seg[..., 0] == g) & (seg[..., 1] == 5)].astype(float).mean(axis=0)
+        want = np.asarray(settled.m.geom_rgba[g][:3])
+        assert np.argmax(px) == np.argmax(want), (g, px, want)
+
+
+def test_the_same_frame_on_every_run(box):
+    frames = []
+    for _ in range(2):
+        sim, _ = settle_grasp(box, BOX_P, BOX_N)
+        frames.append(render.render_settled(sim, 240, 180))
+    assert np.array_equal(frames[0], frames[1])
+    assert frames[0].std() > 10  # not a blank frame
+
+
+def test_filming_a_trial_changes_none_of_its_physics(box, tmp_path):
+    u = -np.eye(6)[0]
+    sim, _ = settle_grasp(box, BOX_P, BOX_N)
+    shots, rec = render.film_trial(sim, u, 0.5, frames=4, width=160, height=120)
+    plain, _ = settle_grasp(box, BOX_P, BOX_N, shake=ShakeConfig.of(early_exit=False))
+    want = plain.trial(u, 0.5, "step")
+    assert rec.keys() == want.keys()
+    for k in rec:
+        assert rec[k] == want[k] or (rec[k] != rec[k] and want[k] != want[k]), k
+    assert len(shots) == 4 and not np.array_equal(shots[0], np.zeros_like(shots[0]))
+    assert sim.c.trial.early_exit  # the config is given back
+    # the load is drawn: the same state with and without a -fx push differs only by the
+    # force arrow's red pixels
+    with render.Painter(plain.m, 160, 120) as p:
+        plain.d.xfrc_applied[plain.body] = [-5.0, 0, 0, 0, 0, 0]
+        pushed = p.frame(plain)
+        plain.d.xfrc_applied[plain.body] = 0.0
+        rest = p.frame(plain)
+    diff = np.any(pushed != rest, axis=-1)
+    px = pushed[diff].astype(int)
+    assert diff.sum() > 20
+    assert (px[:, 0] > px[:, 1] + px[:, 2]).mean() > 0.8
+    render.save_gif(shots, tmp_path / "t.gif", fps=4.0)
+    assert _gif_seconds(tmp_path / "t.gif") == pytest.approx(4 * 0.25)
+
+
+def _gif_seconds(path) -> float:
+    """The GIF's running time (Pillow merges identical consecutive frames into one longer
+    frame: a grasp that held still films as fewer, longer frames)."""
+    total = 0
+    with Image.open(path) as gif:
+        for i in range(gif.n_frames):
+            gif.seek(i)
+            total += gif.info["duration"]
+    return total / 1000.0
+
+
+def test_harness_scene_renders_the_grasp_and_films_a_trial(tmp_path):
+    from harness.cli.app import main
+    from harness.core.grasps import GraspSet, write_grasps
+    grasps = tmp_path / "pinch.csv"
+    write_grasps(GraspSet(np.full((1, 4), -1), BOX_P[None], BOX_N[None], object="box"),
+                 grasps)
+    png, gif = tmp_path / "settled.png", tmp_path / "trial.gif"
+    assert main(["scene", "--object", "box", "--grasps", str(grasps), "--index", "0",
+                 "--out", str(tmp_path / "scene"), "--render", str(png), "--video", str(gif),
+                 "--direction=-fx", "--magnitude", "0.5", "--frames", "3"]) == 0
+    with Image.open(png) as im:
+        assert im.size == (480, 360)
+    assert _gif_seconds(gif) == pytest.approx(3 * 0.25)
+    with Image.open(gif.with_suffix(".png")) as strip:
+        assert strip.size[0] > 3 * strip.size[1]
+    assert main(["scene", "--object", "box", "--grasps", str(grasps), "--index", "0",
+                 "--out", str(tmp_path / "s2"), "--video", str(tmp_path / "t.mp4")]) != 0
