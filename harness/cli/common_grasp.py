@@ -71,7 +71,7 @@ def run(args) -> int:
 
     from harness.core.errors import OutputError
     from harness.experiment.common_grasp import run_common_grasp
-    from harness.experiment.report.common_grasp import write_common_grasp
+    from harness.experiment.common_grasp_output import write_common_grasp
     from harness.geometry.loading import load_object
     from harness.planners.common_grasp import CommonGraspConfig
 

@@ -14,7 +14,7 @@
    (harness.sim.shake.shake_grasps); the tables say where it held.
 
 :func:`run_common_grasp` is the entry point; the outputs are written by
-harness.experiment.report.common_grasp, an experiment's ``[common_grasp]`` section is run
+harness.experiment.common_grasp_output, an experiment's ``[common_grasp]`` section is run
 by harness.experiment.common_grasp_section.
 """
 

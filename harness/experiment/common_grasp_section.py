@@ -2,7 +2,7 @@
 ``<results>/common/``: resumable, its files verified by their digests.
 
 :func:`run_common_grasp_section` is the entry point. The outputs are those of
-harness.experiment.report.common_grasp plus the ``common.json`` marker, written last with
+harness.experiment.common_grasp_output plus the ``common.json`` marker, written last with
 each file's SHA-256: a finished output of the same config whose files match it is kept
 by ``--resume``, anything else is computed again.
 """
@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from harness.core.errors import ConfigError
-from harness.experiment.report.common_grasp import COMMON_FILES
+from harness.experiment.common_grasp_output import COMMON_FILES
 
 COMMON_DIR = "common"          # <results>/common/
 COMMON_MARKER = "common.json"  # written last: the run finished; digests of its files
@@ -184,7 +184,10 @@ def _search_and_write(objects, config, plan, scene, shake, cdir: Path, say, t0: 
     timings); no common grasp writes common.md saying why."""
     from harness.core.io import write_atomic
     from harness.experiment.common_grasp import run_common_grasp
-    from harness.experiment.report.common_grasp import no_common_markdown, write_common_grasp
+    from harness.experiment.common_grasp_output import (
+        no_common_markdown,
+        write_common_grasp,
+    )
     from harness.planners.common_grasp import NoCommonGraspError
     try:
         outcome = run_common_grasp(objects, config, plan, scene=scene, shake=shake,
