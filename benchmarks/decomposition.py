@@ -189,8 +189,8 @@ def _rates(folder: Path, rng) -> dict[str, dict[str, tuple[float, float, float]]
     """Per object: settle rate, hold | settled, hold end to end, each (value, lo, hi)."""
     import pandas as pd
 
-    from harness.experiment.report.fidelity import grasp_outcomes
     from harness.experiment.stats import cluster_bootstrap_ci
+    from harness.report.fidelity import grasp_outcomes
     trials = pd.read_csv(folder / "trials.csv")
     grasps = pd.read_csv(folder / "grasps.csv") if (folder / "grasps.csv").is_file() else None
     units = grasp_outcomes(trials, grasps)

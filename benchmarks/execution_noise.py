@@ -149,8 +149,8 @@ def main(argv=None) -> int:
     import pandas as pd
 
     from harness.experiment.config import load_config
-    from harness.experiment.report import execution as rep
-    from harness.experiment.report.tables import METRIC_LABEL
+    from harness.report import execution as rep
+    from harness.report.tables import METRIC_LABEL
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--grasps", type=int, default=6, help="grasps per object (6)")
     ap.add_argument("--executions", type=int, default=6, help="executions per grasp (6)")

@@ -79,15 +79,15 @@ def main(argv=None) -> None:
 
     import pandas as pd
 
-    from harness.experiment.report.fidelity import (
+    from harness.geometry.decomposition import decompose
+    from harness.geometry.loading import load_object
+    from harness.report.fidelity import (
         better_capacity,
         fidelity_table,
         hold_stats,
         settle_markdown,
         settle_table,
     )
-    from harness.geometry.decomposition import decompose
-    from harness.geometry.loading import load_object
     from harness.sim.hand import HandConfig
     from harness.sim.protocol import ShakeConfig
     from harness.sim.scene import SceneConfig

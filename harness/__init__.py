@@ -52,7 +52,7 @@ _EXPORTS = {
     "config_from_dict": "harness.experiment.config", "to_toml": "harness.experiment.config",
     "run_sweep": "harness.experiment.sweep", "enumerate_tasks": "harness.experiment.tasks",
     "SweepResult": "harness.experiment.sweep",
-    "write_report": "harness.experiment.report", "compute_numbers": "harness.experiment.report",
+    "write_report": "harness.report", "compute_numbers": "harness.report",
     "auc": "harness.experiment.stats", "roc_curve": "harness.experiment.stats",
 }
 

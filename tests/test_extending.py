@@ -118,7 +118,7 @@ def test_the_documented_metric_is_accepted_and_computes_its_value(spread, tmp_pa
     from harness.cli.app import build_parser
     from harness.core.errors import ConfigError
     from harness.experiment.config import config_from_dict
-    from harness.experiment.report import tables
+    from harness.report import tables
     assert isinstance(spread, metric_registry.Metric)
     # ScoreConfig and the TOML's [metrics] accept it (l1 added), a typo is refused
     assert ScoreConfig(metrics=("spread",)).metrics == ("l1", "spread")
@@ -155,8 +155,8 @@ def test_the_documented_report_section_renders_in_its_place(tmp_path):
     import pandas as pd
 
     from harness.experiment.config import config_from_dict
-    from harness.experiment.report import sections, write_report
     from harness.experiment.sweep import run_sweep
+    from harness.report import sections, write_report
     cfg = config_from_dict({
         "sweep": {"name": "sec", "output": str(tmp_path)}, "objects": {"names": ["box"]},
         "planner": {"strategies": ["near_cm", "random"], "samples": 200,

@@ -12,9 +12,10 @@ from pathlib import Path
 import harness
 
 ROOT = Path(harness.__file__).resolve().parent
-# cli -> experiment -> {sim, planners} -> analytic -> geometry -> core (ARCHITECTURE.md)
+# cli -> report -> experiment -> {sim, planners} -> analytic -> geometry -> core
+# (docs/architecture.md, "The import rule")
 RANK = {"core": 0, "geometry": 1, "analytic": 2, "planners": 3, "sim": 3, "experiment": 4,
-        "cli": 5}
+        "report": 5, "cli": 6}
 
 
 def _module_name(path: Path) -> str:

@@ -1,6 +1,6 @@
 """`harness report DIR`: recompute report.md and the plots from a sweep's tables, once
 the tables are verified against what the folder records
-(:func:`harness.experiment.report.folder.verify_folder`)."""
+(:func:`harness.report.folder.verify_folder`)."""
 
 from __future__ import annotations
 
@@ -45,9 +45,9 @@ def _report(out, args) -> int:
     import time
     from pathlib import Path
 
-    from harness.experiment.report import write_report
-    from harness.experiment.report.folder import verify_folder
     from harness.experiment.results import record_report
+    from harness.report import write_report
+    from harness.report.folder import verify_folder
     quiet = getattr(args, "quiet", False)
     t0 = time.perf_counter()
 

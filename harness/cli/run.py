@@ -120,7 +120,7 @@ def execute(cfg, args, prog: str = "run", report_stage: str = "") -> int:
                                               own_folder=res is None, progress=say,
                                               command=command)
         if not args.no_report:
-            from harness.experiment.report import write_report
+            from harness.report import write_report
             # The report (tables, bootstrap intervals, plots) is a stage of its own: say so.
             say(f"{report_stage}writing report.md and plots ...")
             t0 = time.perf_counter()

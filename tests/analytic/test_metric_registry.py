@@ -14,7 +14,7 @@ import pytest
 from harness.analytic import metric_registry as registry
 from harness.analytic.metrics import DEFAULT_METRICS, METRICS, ScoreConfig, score_grasps
 from harness.core.errors import ConfigError
-from harness.experiment.report import tables
+from harness.report import tables
 
 DOCS = Path(__file__).resolve().parents[2] / "docs"
 # the antipodal FC pinch of the box (tests/sim/test_gravity_multiple.py)

@@ -15,8 +15,8 @@ from harness.experiment.execution_outcomes import (
     add_execution_outcomes,
 )
 from harness.experiment.pipeline import task_tables
-from harness.experiment.report.execution import execution_predictor_rows, execution_section
 from harness.experiment.tasks import Task
+from harness.report.execution import execution_predictor_rows, execution_section
 
 
 def _trials(spec):

@@ -9,7 +9,7 @@ import pandas as pd
 import pytest
 
 from harness.core.testing import assert_arrays_close
-from harness.experiment.report.fidelity import (
+from harness.report.fidelity import (
     better_capacity,
     fidelity_markdown,
     fidelity_table,

@@ -18,7 +18,7 @@ from sklearn.metrics import roc_auc_score
 
 from harness.core.grasps import INDEX_COLUMNS, NORMAL_COLUMNS, POINT_COLUMNS
 from harness.core.testing import assert_arrays_close
-from harness.experiment.report import (
+from harness.report import (
     auc,
     auc_bootstrap_ci,
     binned_hold_rate,
@@ -334,7 +334,7 @@ def test_strategy_table_fc_grasps_per_second_and_distinct_contacts(tmp_path, rng
     g2 = df.drop(columns=INDEX_COLUMNS)
     g2.loc[1, POINT_COLUMNS[:3]] = g2.loc[0, POINT_COLUMNS[:3]].to_numpy()  # one shared point
     g2.loc[1, ["task_id", "strategy"]] = g2.loc[0, ["task_id", "strategy"]].to_numpy()
-    from harness.experiment.report import distinct_contacts
+    from harness.report import distinct_contacts
     sub = g2.iloc[:2]
     assert distinct_contacts(sub) == 7
     md_nums = write_report(tmp_path)
@@ -417,7 +417,7 @@ def test_hold_vs_eps_legend_is_outside_the_axes(tmp_path, rng):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     df, _ = _synthetic(tmp_path, rng, n=60)
-    from harness.experiment.report import plots as report  # where _save is looked up
+    from harness.report import plots as report  # where _save is looked up
     seen = {}
     orig = report._save
 
@@ -519,7 +519,7 @@ def test_bisection_numbers_use_each_grasps_weakest_direction(tmp_path, rng):
 
 
 def test_contact_visibility_faces_the_camera_and_is_not_occluded():
-    from harness.experiment.report import _eye, visible_contacts
+    from harness.report import _eye, visible_contacts
     # a wall: the unit square in the plane x = 1 (two triangles)
     verts = np.array([[1.0, -1, -1], [1, 1, -1], [1, 1, 1], [1, -1, 1]])
     faces = np.array([[0, 1, 2], [0, 2, 3]])
@@ -720,7 +720,7 @@ def test_a_rerun_keeps_the_pngs_whose_inputs_did_not_change(tmp_path, rng):
 
 def test_pictures_in_a_worker_equal_pictures_drawn_here(tmp_path, rng, monkeypatch):
     """The forked picture worker and the in-process fallback write the same PNG."""
-    from harness.experiment.report import pictures
+    from harness.report import pictures
     df, _ = _synthetic(tmp_path, rng, n=12)
     g = prepare_grasps(df)
     (tmp_path / "a").mkdir()
@@ -740,7 +740,7 @@ def test_the_report_sections_are_the_registry_in_its_order():
     """docs/formats.md names report.md's sections as the registry lists them."""
     from pathlib import Path
 
-    from harness.experiment.report.sections import SECTIONS
+    from harness.report.sections import SECTIONS
     doc = (Path(__file__).resolve().parents[2] / "docs" / "formats.md").read_text()
     names = ", ".join(f"`{s.name}`" for s in SECTIONS)
-    assert f"(the registry `harness.experiment.report.sections`): {names}, then" in doc
+    assert f"(the registry `harness.report.sections`): {names}, then" in doc

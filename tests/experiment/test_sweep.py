@@ -18,9 +18,9 @@ from harness.core.errors import ConfigError
 from harness.core.seeds import stable_key
 from harness.experiment.config import load_config
 from harness.experiment.progress import Progress
-from harness.experiment.report import write_report
 from harness.experiment.sweep import run_sweep
 from harness.experiment.tasks import Task, enumerate_tasks
+from harness.report import write_report
 
 TABLES = ("grasps.csv", "trials.csv", "summary.csv")
 

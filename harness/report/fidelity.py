@@ -28,8 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
-from harness.experiment.report.tables import as_bool, as_float
 from harness.experiment.stats import spearman
+from harness.report.tables import as_bool, as_float
 from harness.sim import protocol
 from harness.sim.shake import NOT_DISTURBED_STATUSES, TRIAL_STATUSES
 

@@ -4,8 +4,8 @@ object and strategy, strategies compared."""
 from __future__ import annotations
 
 from harness.analytic import metric_registry as registry
-from harness.experiment.report.tables import METRIC_LABEL, POPULATIONS
-from harness.experiment.report.values import ci_text, fraction_text, metric_label, num_text
+from harness.report.tables import METRIC_LABEL, POPULATIONS
+from harness.report.values import ci_text, fraction_text, metric_label, num_text
 
 
 def sweep_section(nums: dict) -> list[str]:
@@ -52,11 +52,11 @@ def confusion_table(nums: dict) -> list[str]:
 
 
 def fidelity_section(nums: dict, tr) -> list[str]:
-    """Simulated break against analytic capacity (:mod:`~harness.experiment.report.fidelity`);
+    """Simulated break against analytic capacity (:mod:`~harness.report.fidelity`);
     nothing without breaks and capacities."""
     if not nums["fidelity"]:
         return []
-    from harness.experiment.report.fidelity import (
+    from harness.report.fidelity import (
         better_capacity,
         fidelity_markdown,
         fidelity_table,
@@ -182,7 +182,7 @@ def predictor_tables(nums: dict) -> list[str]:
 
 
 def settle_section(tables: dict, g) -> list[str]:
-    from harness.experiment.report.fidelity import settle_markdown, settle_table
+    from harness.report.fidelity import settle_markdown, settle_table
     tr = tables["trials"]
     if not len(tr) or "grasp_id" not in tr:
         return ["## Settle outcome", "", "No trials.", ""]

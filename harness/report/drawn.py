@@ -15,11 +15,11 @@ import json
 from pathlib import Path
 
 # what the plots' pixels depend on, besides their inputs (relative to the package)
-DRAWING_CODE = ("experiment/report/plots.py", "experiment/report/pictures.py",
-                "experiment/report/tables.py", "experiment/report/values.py",
-                "experiment/report/predictors.py", "experiment/report/breaking.py",
-                "experiment/report/strategies.py", "experiment/stats.py",
-                "experiment/report/fidelity.py", "analytic/friction.py", "geometry/objects.py",
+DRAWING_CODE = ("report/plots.py", "report/pictures.py",
+                "report/tables.py", "report/values.py",
+                "report/predictors.py", "report/breaking.py",
+                "report/strategies.py", "experiment/stats.py",
+                "report/fidelity.py", "analytic/friction.py", "geometry/objects.py",
                 "geometry/primitives.py", "geometry/loading.py")
 
 # and the libraries that draw them or build and decimate the meshes

@@ -6,10 +6,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from harness.experiment.report.strategies import eps_column, normalised_eps
-from harness.experiment.report.tables import as_bool, population
-from harness.experiment.report.values import num
 from harness.experiment.stats import resample_counts, seeded_rng
+from harness.report.strategies import eps_column, normalised_eps
+from harness.report.tables import as_bool, population
+from harness.report.values import num
 
 
 def losses(g, tm, errors, settle_rows: list[dict]) -> dict:

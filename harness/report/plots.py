@@ -7,15 +7,15 @@ from pathlib import Path
 
 import numpy as np
 
-from harness.experiment.report.breaking import weakest_break
-from harness.experiment.report.tables import (
+from harness.experiment.stats import auc, binned_hold_rate, roc_curve, seeded_rng
+from harness.report.breaking import weakest_break
+from harness.report.tables import (
     METRIC_LABEL,
     POPULATIONS,
     as_float,
     population,
     predictors_present,
 )
-from harness.experiment.stats import auc, binned_hold_rate, roc_curve, seeded_rng
 
 POPULATION_TITLE = {"end_to_end": "end to end\n(never-settled grasps count as not held)",
                     "settled": "conditional on settling\n(never-disturbed grasps left out)"}
@@ -91,7 +91,7 @@ def plot_hold_vs_eps(g, path: Path, col: str | None = None) -> bool:
     """Fraction of grasps held in every disturbance (the AUCs' label) per ε quantile bin
     and strategy, end to end and conditional on settling; axes fitted to the data; the
     legend sits outside the axes, off the points."""
-    from harness.experiment.report.strategies import eps_column
+    from harness.report.strategies import eps_column
     col = col or eps_column(g)
     if col is None:
         return False
@@ -141,7 +141,7 @@ def roc_predictors(d, cols: list[str]) -> tuple[list[str], list[str], dict[str, 
     """(drawn, constant, identical) of an ROC panel: predictors with a defined AUC and more
     than one value; those constant on ``d`` (skipped, listed in a note); and {predictor:
     the drawn one whose ranking it repeats} (same curve, drawn with its own style)."""
-    from harness.experiment.report.predictors import identical_predictors
+    from harness.report.predictors import identical_predictors
     y = d["held_all"].to_numpy(bool)
     drawn, const = [], []
     for col in cols:
@@ -204,7 +204,7 @@ def plot_reliability(g, path: Path) -> bool:
     predicted probability per equal-width bin, y = observed fraction held in every
     disturbance with its Wilson 95 % interval, n per bin; the diagonal is perfect
     calibration. Not drawn (False) when no such predictor was computed."""
-    from harness.experiment.report.predictors import reliability
+    from harness.report.predictors import reliability
     rel = reliability(g)
     if not rel or not len(population(g, "end_to_end")):
         return False
@@ -243,7 +243,7 @@ def plot_reliability(g, path: Path) -> bool:
 def plot_eps_by_strategy(g, path: Path) -> bool:
     """ε per strategy, one panel per object (objects have different ε scales, so they are
     not pooled); n under each box."""
-    from harness.experiment.report.strategies import eps_column
+    from harness.report.strategies import eps_column
     col = eps_column(g)
     if col is None or not len(g):
         return False

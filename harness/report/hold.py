@@ -7,9 +7,9 @@ import math
 
 import numpy as np
 
-from harness.experiment.report.tables import TRIALS_COLUMN
-from harness.experiment.report.values import num
 from harness.experiment.stats import cluster_bootstrap_ci, seeded_rng
+from harness.report.tables import TRIALS_COLUMN
+from harness.report.values import num
 
 
 def hold_summary(d, pop: str, tag: str) -> dict:

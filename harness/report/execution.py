@@ -21,8 +21,6 @@ import math
 
 import numpy as np
 
-from harness.experiment.report.tables import as_float
-from harness.experiment.report.values import ci_text, metric_label, num, num_text
 from harness.experiment.stats import (
     BOOTSTRAP,
     auc,
@@ -31,6 +29,8 @@ from harness.experiment.stats import (
     seeded_rng,
     spearman,
 )
+from harness.report.tables import as_float
+from harness.report.values import ci_text, metric_label, num, num_text
 
 # The metrics the table ranks (those present with a finite value are used).
 EXECUTION_METRICS = ("eps_l1", "eps_linf", "eps_l1_exact", "eps_robust", "p_fc", "volume")

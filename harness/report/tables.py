@@ -2,7 +2,7 @@
 the predictor columns, and the two populations every hold statistic is given for.
 
 Label and populations (the settle gate must not act as the label): see
-:mod:`harness.experiment.report`.
+:mod:`harness.report`.
 """
 
 from __future__ import annotations

@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 
-from harness.experiment.report.tables import METRIC_LABEL
+from harness.report.tables import METRIC_LABEL
 
 
 def num(x) -> float | None:

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from harness.experiment.report.values import ci_text, metric_label, num_text, rate_text
+from harness.report.values import ci_text, metric_label, num_text, rate_text
 
 
 def findings_section(nums: dict) -> list[str]:

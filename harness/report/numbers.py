@@ -1,11 +1,11 @@
 """The report's numbers, from the sweep's tables: every figure report.md and report.json show.
 
-The sections (harness.experiment.report.sections) compute theirs with these: the
+The sections (harness.report.sections) compute theirs with these: the
 statistics of :mod:`harness.experiment.stats` applied to grasps.csv / trials.csv /
 timings.csv per population, scope, predictor and strategy
-(:mod:`~harness.experiment.report.predictors`, :mod:`~harness.experiment.report.strategies`,
-:mod:`~harness.experiment.report.breaking`, :mod:`~harness.experiment.report.findings`),
-with the settle / fidelity tables of :mod:`~harness.experiment.report.fidelity`.
+(:mod:`~harness.report.predictors`, :mod:`~harness.report.strategies`,
+:mod:`~harness.report.breaking`, :mod:`~harness.report.findings`),
+with the settle / fidelity tables of :mod:`~harness.report.fidelity`.
 """
 
 from __future__ import annotations
@@ -14,21 +14,22 @@ import ast
 
 import numpy as np
 
-from harness.experiment.report.breaking import (
+from harness.experiment.stats import spearman
+from harness.report.breaking import (
     best_break_predictor,
     break_predictor_rows,
     ramp_only,
     weakest_break,
 )
-from harness.experiment.report.predictors import (
+from harness.report.predictors import (
     best_predictor,
     constant_predictors,
     identical_predictors,
     predictor_rows,
     reliability,
 )
-from harness.experiment.report.strategies import strategy_rows
-from harness.experiment.report.tables import (
+from harness.report.strategies import strategy_rows
+from harness.report.tables import (
     BINARY_PREDICTORS,
     POPULATIONS,
     PREDICTORS,
@@ -37,8 +38,7 @@ from harness.experiment.report.tables import (
     population,
     predictors_present,
 )
-from harness.experiment.report.values import json_records, num
-from harness.experiment.stats import spearman
+from harness.report.values import json_records, num
 
 
 def strategy_numbers(g, tables: dict) -> dict:
@@ -99,7 +99,7 @@ def predictor_numbers(g, raw_grasps, used: list[str], cfg: dict) -> dict:
 def settle_numbers(tr, g) -> dict:
     """The settle table, never-disturbed grasp units per status, and the hold per group
     (end to end, then conditional on settling); empty without trials."""
-    from harness.experiment.report.fidelity import hold_stats, settle_table
+    from harness.report.fidelity import hold_stats, settle_table
     if not (len(tr) and "grasp_id" in tr):
         return {"settle_table": [], "never_disturbed_by_status": {}, "hold_by_group": []}
     settle = settle_table(tr, g)
@@ -132,7 +132,7 @@ def break_numbers(g, tr) -> dict:
 
 
 def fidelity_numbers(tr) -> dict:
-    from harness.experiment.report.fidelity import (
+    from harness.report.fidelity import (
         CAPACITY_COLUMNS,
         better_capacity,
         fidelity_table,

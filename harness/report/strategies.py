@@ -7,10 +7,10 @@ import math
 
 import numpy as np
 
-from harness.experiment.report.hold import hold_summary
-from harness.experiment.report.tables import as_float, population
-from harness.experiment.report.values import num
 from harness.experiment.stats import BOOTSTRAP, resample_counts, seeded_rng
+from harness.report.hold import hold_summary
+from harness.report.tables import as_float, population
+from harness.report.values import num
 
 
 def eps_column(g) -> str | None:

@@ -12,16 +12,6 @@ import math
 
 import numpy as np
 
-from harness.experiment.report.tables import (
-    POPULATIONS,
-    PREDICTORS,
-    PROBABILITY_PREDICTORS,
-    RATE_COLUMN,
-    as_float,
-    population,
-    predictors_present,
-)
-from harness.experiment.report.values import num
 from harness.experiment.stats import (
     auc,
     paired_auc_difference,
@@ -30,6 +20,16 @@ from harness.experiment.stats import (
     spearman,
     weighted_auc,
 )
+from harness.report.tables import (
+    POPULATIONS,
+    PREDICTORS,
+    PROBABILITY_PREDICTORS,
+    RATE_COLUMN,
+    as_float,
+    population,
+    predictors_present,
+)
+from harness.report.values import num
 
 
 def _scopes(d) -> list[tuple[str, object]]:

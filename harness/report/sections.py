@@ -7,7 +7,7 @@ numbers of the sections before it (``nums``), and a ``late`` section runs after 
 other one (the findings, which summarise them all). ``render(nums, inputs)`` returns the
 section's Markdown lines ([] when the sweep has nothing for it). After the sections come
 the plots and the common-grasp output, which the report writer draws and includes
-itself (harness.experiment.report.markdown).
+itself (harness.report.markdown).
 
 Adding one: its module (compute and render), its entry here (``register_section``, at its
 place), its description in docs/formats.md (report.md) and its test; docs/extending.md
@@ -20,13 +20,13 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-import harness.experiment.report.numbers as n
-from harness.experiment.report.execution import execution_predictor_rows, execution_section
-from harness.experiment.report.findings import findings, losses
-from harness.experiment.report.gravity import g_numbers, g_section
-from harness.experiment.report.hold import confusion, hold_summary
-from harness.experiment.report.markdown_findings import findings_section
-from harness.experiment.report.markdown_tables import (
+import harness.report.numbers as n
+from harness.report.execution import execution_predictor_rows, execution_section
+from harness.report.findings import findings, losses
+from harness.report.gravity import g_numbers, g_section
+from harness.report.hold import confusion, hold_summary
+from harness.report.markdown_findings import findings_section
+from harness.report.markdown_tables import (
     break_section,
     confusion_table,
     decomposition_section,
@@ -37,12 +37,12 @@ from harness.experiment.report.markdown_tables import (
     strategy_section,
     sweep_section,
 )
-from harness.experiment.report.tables import POPULATIONS, population
+from harness.report.tables import POPULATIONS, population
 
 
 @dataclass(frozen=True)
 class ReportInputs:
-    """What a section reads: the tables (harness.experiment.report.tables.load_tables's
+    """What a section reads: the tables (harness.report.tables.load_tables's
     dict), ``g`` = prepare_grasps of grasps.csv."""
 
     tables: dict
@@ -87,7 +87,7 @@ def compute_sections(inputs: ReportInputs) -> dict:
 def compute_numbers(tables: dict) -> dict:
     """Every number the report shows, from the tables (tests recompute them): each
     section's, in order, the late ones last."""
-    from harness.experiment.report.tables import prepare_grasps
+    from harness.report.tables import prepare_grasps
     return compute_sections(ReportInputs(tables, prepare_grasps(tables["grasps"])))
 
 

@@ -7,9 +7,9 @@ import math
 
 import numpy as np
 
-from harness.experiment.report.tables import as_bool, as_float, predictors_present
-from harness.experiment.report.values import num
 from harness.experiment.stats import BOOTSTRAP, resampled_spearman, seeded_rng, spearman
+from harness.report.tables import as_bool, as_float, predictors_present
+from harness.report.values import num
 
 
 def ramp_only(tr) -> bool:

@@ -8,26 +8,26 @@ from pathlib import Path
 from harness.core import defaults
 from harness.core.errors import HarnessError
 from harness.core.io import note_written, write_atomic, write_json_atomic
-from harness.experiment.report.drawn import Drawn, mesh_stat
-from harness.experiment.report.pictures import (
+from harness.report.drawn import Drawn, mesh_stat
+from harness.report.pictures import (
     PicturesInBackground,
     headline_metric,
     picture_file_name,
 )
-from harness.experiment.report.plots import (
+from harness.report.plots import (
     plot_breaking,
     plot_eps_by_strategy,
     plot_hold_vs_eps,
     plot_reliability,
     plot_roc,
 )
-from harness.experiment.report.sections import ReportInputs, compute_numbers, render_sections
-from harness.experiment.report.tables import (
+from harness.report.sections import ReportInputs, compute_numbers, render_sections
+from harness.report.tables import (
     METRIC_LABEL,
     load_tables,
     prepare_grasps,
 )
-from harness.experiment.report.values import json_ready
+from harness.report.values import json_ready
 
 COMMON_MD = Path("common") / "common.md"  # the [common_grasp] section's (common_grasp_section)
 
@@ -83,7 +83,7 @@ def write_report(out_dir: str | Path, progress=None) -> dict:
     ``progress(text)`` is told each stage as it starts (``harness report`` prints them on
     stderr). report.json's ``tables`` records the rows / bytes / SHA-256 of the tables
     read, which ``harness report`` checks before trusting them again
-    (:mod:`~harness.experiment.report.folder`). A folder with a common-grasp output
+    (:mod:`~harness.report.folder`). A folder with a common-grasp output
     (``common/common.md``, the [common_grasp] section) gets it in the report; one with only
     that output (no grasp sweep) a report of it alone."""
     import warnings
@@ -104,7 +104,7 @@ def write_report(out_dir: str | Path, progress=None) -> dict:
 def _write_report_files(out_dir: Path, say) -> dict:
     """write_report once report.md is safe to replace: the tables read, the pictures
     started in the background, then _write_report."""
-    from harness.experiment.report.folder import table_digests
+    from harness.report.folder import table_digests
     if not (out_dir / "grasps.csv").is_file() and (out_dir / COMMON_MD).is_file():
         return _write_common_only_report(out_dir)
     # (said once the tables loaded: a folder that has none fails with its one line)
@@ -151,7 +151,7 @@ def _write_report(out_dir: Path, say, digests, tables, cfg, g, pictures_job, dra
                ("breaking_vs_eps.png", lambda p: len(g) and plot_breaking(g, trials, grip, p))]
     drawers.append(("calibration.png", lambda p: len(g) and plot_reliability(g, p)))
     if nums["fidelity"]:
-        from harness.experiment.report.fidelity import plot_break_vs_capacity
+        from harness.report.fidelity import plot_break_vs_capacity
         drawers.append(("fidelity.png", lambda p: plot_break_vs_capacity(trials, p)))
     keys = {name: drawn.key("plot", name, data, grip) for name, _ in drawers}
     kept = [name for name, _ in drawers if drawn.kept(name, keys[name])]
@@ -185,7 +185,7 @@ def _write_report(out_dir: Path, say, digests, tables, cfg, g, pictures_job, dra
 
 def _markdown(out_dir: Path, nums: dict, tables: dict, g, plots: dict) -> str:
     L = [f"# Sweep report: {out_dir.name}", ""]
-    L += render_sections(nums, ReportInputs(tables, g))  # harness.experiment.report.sections
+    L += render_sections(nums, ReportInputs(tables, g))  # harness.report.sections
     L += _plots_section(nums, plots)
     L += _common_section(out_dir)
     L += ["Every number above is in report.json. Files: grasps.csv, trials.csv, summary.csv "

@@ -11,9 +11,9 @@ import numpy as np
 
 from harness.core import defaults
 from harness.core.errors import HarnessError
-from harness.experiment.report.plots import _figure, _save
-from harness.experiment.report.tables import METRIC_LABEL, as_float
-from harness.experiment.report.values import num, num_text
+from harness.report.plots import _figure, _save
+from harness.report.tables import METRIC_LABEL, as_float
+from harness.report.values import num, num_text
 
 # Grasp pictures: real scanned meshes have ~16k faces (models/); drawn whole they are a
 # faint speckle, so a quadric-decimated copy of about this many faces is shaded instead.

@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from harness.experiment.report.tables import as_float
-from harness.experiment.report.values import num, num_text
 from harness.experiment.stats import wilson_interval
+from harness.report.tables import as_float
+from harness.report.values import num, num_text
 
 AXES = ("px", "mx", "py", "my", "pz", "mz")
 HOLD_COLUMNS = [f"g_hold_{a}" for a in AXES]
