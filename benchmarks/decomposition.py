@@ -31,7 +31,7 @@ parameters (``[decomposition]`` max_input_faces = 0, mcts_iterations = 60: CoACD
 cold there, minutes on the scans) and once at the new defaults (the shipped parts), the
 same seeds otherwise. Per object it prints the settle rate (grasps disturbed / shaken),
 the hold rate among the settled grasps' trials and end to end, each with a 95 %
-bootstrap CI over grasps (harness.experiment.stats.cluster_bootstrap_ci), and whether
+bootstrap CI over grasps (harness.core.stats.cluster_bootstrap_ci), and whether
 the new figure lies inside the old one's CI.
 """
 
@@ -189,7 +189,7 @@ def _rates(folder: Path, rng) -> dict[str, dict[str, tuple[float, float, float]]
     """Per object: settle rate, hold | settled, hold end to end, each (value, lo, hi)."""
     import pandas as pd
 
-    from harness.experiment.stats import cluster_bootstrap_ci
+    from harness.core.stats import cluster_bootstrap_ci
     from harness.report.fidelity import grasp_outcomes
     trials = pd.read_csv(folder / "trials.csv")
     grasps = pd.read_csv(folder / "grasps.csv") if (folder / "grasps.csv").is_file() else None
@@ -216,7 +216,7 @@ def _rates(folder: Path, rng) -> dict[str, dict[str, tuple[float, float, float]]
 def fidelity(config: Path) -> int:
     import tempfile
 
-    from harness.experiment.stats import seeded_rng
+    from harness.core.stats import seeded_rng
     with tempfile.TemporaryDirectory(prefix="decomp-sweep-") as tmp:
         tmp = Path(tmp)
         print(f"sweep {config} at the old and the new CoACD parameters (2 workers)", flush=True)

@@ -11,7 +11,7 @@ per object and pooled:
 
 * settled: grasps disturbed at all (not decided before the disturbance), of all grasps;
 * held in all, among the settled: grasps held in every disturbance trial;
-  both with Wilson 95 % intervals (harness.experiment.stats.wilson_interval);
+  both with Wilson 95 % intervals (harness.core.stats.wilson_interval);
 * the analytic side on the same grasps: FC and median eps_L1 with point contacts (mu,
   8-edge cones) and with soft contacts at the same torsion_m (ScoreConfig l1_soft).
 
@@ -60,7 +60,7 @@ def outcome(trials, statuses: dict) -> tuple[int, int, int, int, int]:
 
 
 def rate(k: int, n: int) -> str:
-    from harness.experiment.stats import wilson_interval
+    from harness.core.stats import wilson_interval
     if n == 0:
         return "-"
     lo, hi = wilson_interval(k, n)

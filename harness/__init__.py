@@ -53,7 +53,7 @@ _EXPORTS = {
     "run_sweep": "harness.experiment.sweep", "enumerate_tasks": "harness.experiment.tasks",
     "SweepResult": "harness.experiment.sweep",
     "write_report": "harness.report", "compute_numbers": "harness.report",
-    "auc": "harness.experiment.stats", "roc_curve": "harness.experiment.stats",
+    "auc": "harness.core.stats", "roc_curve": "harness.core.stats",
 }
 
 __all__ = sorted(_EXPORTS) + ["__version__"]

@@ -97,7 +97,7 @@ def summarize(cfg: ExperimentConfig, tasks: list[Task], grasps, timings):
     """One row per object × strategy × mu (config order); deterministic columns only."""
     import pandas as pd
 
-    from harness.experiment.stats import cluster_bootstrap_ci
+    from harness.core.stats import cluster_bootstrap_ci
     rows = []
     groups = dict.fromkeys((t.object_name, t.strategy, t.mu) for t in tasks)
     # The epsilon columns of the metrics this config scores ([metrics] metrics; eps_l1

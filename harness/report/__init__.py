@@ -25,7 +25,7 @@ One concept per module, imports pointing down (tests/test_layout.py):
 * :mod:`~harness.report.sections`: the sections of report.md (their numbers
   and Markdown), :func:`compute_numbers`;
 * :mod:`~harness.report.numbers`: the sections' numbers
-  (statistics from :mod:`harness.experiment.stats`, settle / fidelity tables from
+  (statistics from :mod:`harness.core.stats`, settle / fidelity tables from
   :mod:`~harness.report.fidelity`);
 * :mod:`~harness.report.plots`: the PNG plots;
 * :mod:`~harness.report.pictures`: the grasp pictures;
@@ -39,7 +39,7 @@ Every number shown is recomputed from grasps.csv / trials.csv / timings.csv (the
 do so independently); report.json holds all of them, with NaN written as null and a note.
 """
 
-from harness.experiment.stats import (
+from harness.core.stats import (
     auc,
     auc_bootstrap_ci,
     binned_hold_rate,

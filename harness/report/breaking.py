@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 
-from harness.experiment.stats import BOOTSTRAP, resampled_spearman, seeded_rng, spearman
+from harness.core.stats import BOOTSTRAP, resampled_spearman, seeded_rng, spearman
 from harness.report.tables import as_bool, as_float, predictors_present
 from harness.report.values import num
 

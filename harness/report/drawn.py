@@ -15,12 +15,10 @@ import json
 from pathlib import Path
 
 # what the plots' pixels depend on, besides their inputs (relative to the package)
-DRAWING_CODE = ("report/plots.py", "report/pictures.py",
-                "report/tables.py", "report/values.py",
-                "report/predictors.py", "report/breaking.py",
-                "report/strategies.py", "experiment/stats.py",
-                "report/fidelity.py", "analytic/friction.py", "geometry/objects.py",
-                "geometry/primitives.py", "geometry/loading.py")
+DRAWING_CODE = ("report/plots.py", "report/pictures.py", "report/tables.py", "report/values.py",
+                "report/predictors.py", "report/breaking.py", "report/strategies.py",
+                "report/fidelity.py", "core/stats.py", "analytic/friction.py",
+                "geometry/objects.py", "geometry/primitives.py", "geometry/loading.py")
 
 # and the libraries that draw them or build and decimate the meshes
 DRAWING_PACKAGES = ("matplotlib", "numpy", "trimesh", "fast-simplification", "pillow")

@@ -21,7 +21,7 @@ import math
 
 import numpy as np
 
-from harness.experiment.stats import (
+from harness.core.stats import (
     BOOTSTRAP,
     auc,
     resampled_auc,

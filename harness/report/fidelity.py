@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from harness.experiment.stats import spearman
+from harness.core.stats import spearman
 from harness.report.tables import as_bool, as_float
 from harness.sim import protocol
 from harness.sim.shake import NOT_DISTURBED_STATUSES, TRIAL_STATUSES
@@ -303,7 +303,7 @@ def better_capacity(trials, candidates: tuple[str, str] = ("capacity_l1", "capac
     Computed from the trials, so rho is pooled over the objects in them."""
     import pandas as pd
 
-    from harness.experiment.stats import seeded_rng
+    from harness.core.stats import seeded_rng
     a_col, b_col = candidates
     by = tuple(_present(trials, by))
     t = _hold_rows(trials)

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from harness.experiment.stats import resample_counts, seeded_rng
+from harness.core.stats import resample_counts, seeded_rng
 from harness.report.strategies import eps_column, normalised_eps
 from harness.report.tables import as_bool, population
 from harness.report.values import num

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from harness.experiment.stats import wilson_interval
+from harness.core.stats import wilson_interval
 from harness.report.tables import as_float
 from harness.report.values import num, num_text
 

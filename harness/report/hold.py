@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 
-from harness.experiment.stats import cluster_bootstrap_ci, seeded_rng
+from harness.core.stats import cluster_bootstrap_ci, seeded_rng
 from harness.report.tables import TRIALS_COLUMN
 from harness.report.values import num
 

@@ -1,7 +1,7 @@
 """The report's numbers, from the sweep's tables: every figure report.md and report.json show.
 
 The sections (harness.report.sections) compute theirs with these: the
-statistics of :mod:`harness.experiment.stats` applied to grasps.csv / trials.csv /
+statistics of :mod:`harness.core.stats` applied to grasps.csv / trials.csv /
 timings.csv per population, scope, predictor and strategy
 (:mod:`~harness.report.predictors`, :mod:`~harness.report.strategies`,
 :mod:`~harness.report.breaking`, :mod:`~harness.report.findings`),
@@ -14,7 +14,7 @@ import ast
 
 import numpy as np
 
-from harness.experiment.stats import spearman
+from harness.core.stats import spearman
 from harness.report.breaking import (
     best_break_predictor,
     break_predictor_rows,

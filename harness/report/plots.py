@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from harness.experiment.stats import auc, binned_hold_rate, roc_curve, seeded_rng
+from harness.core.stats import auc, binned_hold_rate, roc_curve, seeded_rng
 from harness.report.breaking import weakest_break
 from harness.report.tables import (
     METRIC_LABEL,

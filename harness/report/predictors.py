@@ -2,7 +2,7 @@
 Spearman ρ per predictor x population x scope, the best predictor with the paired CI of
 its lead, and the predictors that carry no information (constant, or ranking as another).
 
-Statistics from :mod:`harness.experiment.stats` (Mann–Whitney AUC, percentile bootstrap
+Statistics from :mod:`harness.core.stats` (Mann–Whitney AUC, percentile bootstrap
 CIs from seeded Generators, paired bootstrap of a difference).
 """
 
@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from harness.experiment.stats import (
+from harness.core.stats import (
     auc,
     paired_auc_difference,
     resample_counts,
@@ -140,7 +140,7 @@ def identical_predictors(d, cols: list[str]) -> dict[str, str]:
     """{predictor: an earlier predictor that ranks the grasps of ``d`` exactly as it does}
     (same average ranks: the same ROC curve and AUC, e.g. FC (circular) = FC when no grasp
     is FC with one cone model only)."""
-    from harness.experiment.stats import average_ranks
+    from harness.core.stats import average_ranks
     ranks = {}
     out = {}
     for c in cols:
@@ -159,9 +159,9 @@ def identical_predictors(d, cols: list[str]) -> dict[str, str]:
 def reliability(g, n_bins: int = 10) -> dict:
     """Reliability diagram data of each probability-valued predictor present (P(FC)):
     per population, equal-width bins with the mean predicted probability, the observed
-    held-in-all frequency (Wilson 95 % CI) and n (:func:`~harness.experiment.stats.
+    held-in-all frequency (Wilson 95 % CI) and n (:func:`~harness.core.stats.
     reliability_bins`)."""
-    from harness.experiment.stats import reliability_bins
+    from harness.core.stats import reliability_bins
     out = {}
     for c in PROBABILITY_PREDICTORS:
         if c not in predictors_present(g):

@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 
-from harness.experiment.stats import BOOTSTRAP, resample_counts, seeded_rng
+from harness.core.stats import BOOTSTRAP, resample_counts, seeded_rng
 from harness.report.hold import hold_summary
 from harness.report.tables import as_float, population
 from harness.report.values import num

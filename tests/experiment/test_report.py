@@ -537,7 +537,7 @@ def test_break_predictors_rank_the_metrics_by_spearman_with_the_weakest_break(tm
     """Ramp profile: every trial breaks; the break, not 'held', is the outcome."""
     from scipy.stats import spearmanr
 
-    from harness.experiment.stats import resampled_spearman as _resampled_spearman
+    from harness.core.stats import resampled_spearman as _resampled_spearman
     df, _ = _synthetic(tmp_path, rng, n=40, unsettled=0.0)
     tr = pd.read_csv(tmp_path / "trials.csv")
     tr["profile"] = "ramp"
@@ -636,7 +636,7 @@ def test_fc_rate_is_a_lower_bound_where_the_cap_was_hit(tmp_path, rng):
 
 
 def test_reliability_bins_are_mean_predicted_probabilities(rng):
-    from harness.experiment.stats import reliability_bins, wilson_interval
+    from harness.core.stats import reliability_bins, wilson_interval
     p = np.r_[np.ones(60), rng.uniform(0, 1, 140)]  # P(FC) = 1 for many grasps
     y = rng.random(200) < p
     bins = reliability_bins(p, y, n_bins=10)

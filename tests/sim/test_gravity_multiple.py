@@ -205,7 +205,7 @@ def test_config_defaults_off_and_gravity_on_refused(box):
 
 
 def test_report_section_counts_settled_grasps_with_a_wilson_interval():
-    from harness.experiment.stats import wilson_interval
+    from harness.core.stats import wilson_interval
     from harness.report.gravity import g_numbers, g_section
     cols = {f"g_hold_{a}": [2.0, 0.5, np.nan, 3.0] for a in gm.AXES}
     g = pd.DataFrame({"strategy": ["a", "a", "a", "b"], **cols,

@@ -13,7 +13,8 @@
   both (their correlation cancels); :func:`paired_auc_difference` for AUCs, and
   :func:`resampled_spearman` / :func:`resampled_auc` give the statistic of every resample.
 
-The report formats and plots these numbers; the sweep's summary.csv uses them too.
+The report (harness.report) formats and plots these numbers and the sweep's summary.csv
+(harness.experiment.merge) uses them too, so they live in core, below both.
 """
 
 from __future__ import annotations
