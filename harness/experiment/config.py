@@ -54,12 +54,11 @@ from harness.experiment.sections import (
     PlannerSweep,
     SweepSection,
     disturbance_fields,
-    is_named_object,
-    resolve_mesh_path,
     section_fields,
     stage_classes,
 )
 from harness.experiment.toml_io import check_keys, coerce, to_toml, translate_error, type_name
+from harness.geometry.models import is_named_object, object_source, resolve_mesh_path
 
 
 # ---------------------------------------------------------------------------------------
@@ -97,7 +96,7 @@ class ExperimentConfig:
     def object_source(self, name: str) -> str:
         """What ``load_object`` gets for a configured object: a built-in or model name, or
         a resolved path."""
-        return name if is_named_object(name) else str(resolve_mesh_path(name, self.base_dir))
+        return object_source(name, self.base_dir)
 
     # -- per-task stage configs ---------------------------------------------------------
     def plan_config(self, strategy: str, mu: float):

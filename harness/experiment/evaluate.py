@@ -150,7 +150,7 @@ def default_name(objects: list[str]) -> str:
 def resolve_objects(names: list[str]) -> list[str]:
     """Mesh paths made absolute (they are given relative to the working directory, and the
     config's base is elsewhere); built-in and model names unchanged."""
-    from harness.experiment.sections import is_named_object
+    from harness.geometry.models import is_named_object
     out = []
     for n in names:
         if is_named_object(n):
@@ -176,8 +176,8 @@ def scale_for(objects: list[str], scale: float | None, say) -> float:
     import warnings
 
     from harness.core.errors import HarnessWarning
-    from harness.experiment.sections import is_named_object
     from harness.geometry.loading import read_extent
+    from harness.geometry.models import is_named_object
     files = [o for o in objects if not is_named_object(o)]
     if scale is not None or not files:
         return 1.0 if scale is None else float(scale)

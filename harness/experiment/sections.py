@@ -189,13 +189,3 @@ def section_fields(section: str) -> list[tuple[type, list[str]]]:
     if section == "common_grasp":
         return [settable("CommonGraspConfig")]
     raise KeyError(section)
-
-def is_named_object(name: str) -> bool:
-    from harness.geometry.models import shipped_model_names
-    from harness.geometry.primitives import BUILTINS
-    return name in BUILTINS or name in shipped_model_names()
-
-
-def resolve_mesh_path(name: str, base_dir: str | Path) -> Path:
-    p = Path(name).expanduser()
-    return p if p.is_absolute() else Path(base_dir) / p

@@ -188,3 +188,21 @@ def shipped_model_names() -> list[str]:
 def shipped_model_path(name: str) -> Path | None:
     """The mesh file of model ``name``, or None when there is no such model."""
     return model_path(name) if name in shipped_model_names() else None
+
+
+def is_named_object(name: str) -> bool:
+    """A built-in's or a shipped model's name (what load_object takes by name), not a path."""
+    from harness.geometry.primitives import BUILTINS
+    return name in BUILTINS or name in shipped_model_names()
+
+
+def resolve_mesh_path(name: str, base_dir: str | Path) -> Path:
+    """A mesh path as a config names it: relative paths are relative to ``base_dir``."""
+    p = Path(name).expanduser()
+    return p if p.is_absolute() else Path(base_dir) / p
+
+
+def object_source(name: str, base_dir: str | Path) -> str:
+    """What load_object gets for an object a config names: a built-in or model name as
+    it is, a mesh path resolved against ``base_dir`` (the config file's folder)."""
+    return name if is_named_object(name) else str(resolve_mesh_path(name, base_dir))

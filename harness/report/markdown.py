@@ -32,49 +32,47 @@ from harness.report.values import json_ready
 COMMON_MD = Path("common") / "common.md"  # the [common_grasp] section's (common_grasp_section)
 
 
-def _resolved_config(out_dir: Path):
-    """The sweep's resolved config.toml (a ConfigError names the file when it is broken)."""
-    from harness.experiment.config import load_config
-    path = out_dir / "config.toml"
-    if not path.is_file():
-        raise HarnessError(f"{out_dir}: no config.toml; is this the results folder of a "
-                           "sweep (harness run)?")
-    return load_config(path)
-
-
 def report_config(out_dir: Path) -> dict:
     """What the report needs from config.toml: ``sources`` {object name in the tables:
     what load_object gets}, ``scale``, ``density``, ``grip_force_n`` and ``note``.
 
-    A results folder outlives the code that wrote it: when its config.toml no longer
-    validates (a key renamed since), these few values are read from the raw TOML and
-    ``note`` says so, so that the tables can still be reported."""
+    Read from the file as TOML, not validated as an experiment config: the report reads
+    the results folder only, and a folder outlives the code that wrote it (a key renamed
+    since does not stop its tables being reported). A resolved config.toml has every key
+    and absolute mesh paths; a key left out takes the stage's default, and a value that is
+    not a number takes it too, with ``note`` saying so."""
     import tomllib
 
     from harness.core.errors import ConfigError
+    from harness.geometry.models import object_source
+    from harness.sim.hand import HandConfig
+    path = out_dir / "config.toml"
+    if not path.is_file():
+        raise HarnessError(f"{out_dir}: no config.toml; is this the results folder of a "
+                           "sweep (harness run)?")
     try:
-        cfg = _resolved_config(out_dir)
-    except ConfigError as exc:
-        from harness.experiment.sections import is_named_object, resolve_mesh_path
-        from harness.sim.hand import HandConfig
-        try:
-            raw = tomllib.loads((out_dir / "config.toml").read_text())
-        except (tomllib.TOMLDecodeError, UnicodeDecodeError):
-            raise exc from None
-        objs = raw.get("objects", {})
-        names = [str(n) for n in objs.get("names", [])]
-        return {"sources": {Path(n).stem: n if is_named_object(n)
-                            else str(resolve_mesh_path(n, out_dir)) for n in names},
-                "scale": float(objs.get("scale", 1.0)),
-                "density": float(objs.get("density", defaults.DENSITY)),
-                "grip_force_n": float(raw.get("simulation", {}).get(
-                    "grip_force_n", HandConfig().grip_force_n)),
-                "note": f"config.toml does not validate with this version of the harness "
-                        f"({exc}); objects, scale, density and grip force were read from "
-                        "the raw file"}
-    return {"sources": {Path(n).stem: cfg.object_source(n) for n in cfg.objects.names},
-            "scale": cfg.objects.scale, "density": cfg.objects.density,
-            "grip_force_n": cfg.scene.hand.grip_force_n, "note": ""}
+        raw = tomllib.loads(path.read_text())
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"{path}: not valid TOML: {exc}") from exc
+    objs, sim = (raw.get(k) if isinstance(raw.get(k), dict) else {}
+                 for k in ("objects", "simulation"))
+    notes: list[str] = []
+
+    def number(table: dict, key: str, default: float) -> float:
+        v = table.get(key, default)
+        if isinstance(v, bool) or not isinstance(v, int | float):
+            notes.append(f"{key} = {v!r} in config.toml is not a number; {default:g} used")
+            return float(default)
+        return float(v)
+
+    base = path.resolve().parent  # as the sweep read it: paths relative to the file
+    names = objs.get("names", [])
+    names = [str(n) for n in names] if isinstance(names, list) else []
+    return {"sources": {Path(n).stem: object_source(n, base) for n in names},
+            "scale": number(objs, "scale", 1.0),
+            "density": number(objs, "density", defaults.DENSITY),
+            "grip_force_n": number(sim, "grip_force_n", HandConfig().grip_force_n),
+            "note": "; ".join(notes)}
 
 
 def write_report(out_dir: str | Path, progress=None) -> dict:

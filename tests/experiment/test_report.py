@@ -500,6 +500,28 @@ def test_report_on_a_folder_without_tables_is_refused(tmp_path):
         write_report(tmp_path)
 
 
+def test_the_report_reads_config_toml_as_toml_not_as_this_versions_config(tmp_path):
+    """The report reads the folder only: a key this version does not know (renamed since)
+    does not matter, relative mesh paths are the file's folder's, a key left out takes
+    the stage's default, and a value that is not a number takes it with a note."""
+    from harness.core import defaults
+    from harness.core.errors import ConfigError
+    from harness.report.markdown import report_config
+    from harness.sim.hand import HandConfig
+    (tmp_path / "config.toml").write_text(
+        '[objects]\nnames = ["box", "meshes/part.stl"]\nscale = "mm"\n\n'
+        "[simulation]\ngrip_force_n = 7\nrenamed_since = 1\n")
+    cfg = report_config(tmp_path)
+    assert cfg["sources"] == {"box": "box",
+                              "part": str(tmp_path.resolve() / "meshes" / "part.stl")}
+    assert cfg["scale"] == 1.0 and cfg["density"] == defaults.DENSITY
+    assert cfg["grip_force_n"] == 7.0 != HandConfig().grip_force_n
+    assert cfg["note"] == "scale = 'mm' in config.toml is not a number; 1 used"
+    (tmp_path / "config.toml").write_text("[objects\n")
+    with pytest.raises(ConfigError, match="config.toml: not valid TOML"):
+        report_config(tmp_path)
+
+
 def test_bisection_numbers_use_each_grasps_weakest_direction(tmp_path, rng):
     from scipy.stats import spearmanr
     df, _ = _synthetic(tmp_path, rng, n=20)
