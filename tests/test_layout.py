@@ -96,6 +96,21 @@ def test_imports_point_down_the_stages():
     assert not up, "imports pointing up or sideways across stages: " + ", ".join(sorted(up))
 
 
+# The report reads a results folder, so of the experiment it may know the folder's format
+# (record, digests, lock) and nothing of how the sweep is configured or run.
+REPORT_READS_OF_EXPERIMENT = {"harness.experiment.results"}
+
+
+def test_the_report_knows_the_experiment_only_by_its_results_folder():
+    graph = _graph()
+    wrong = sorted(f"{mod} -> {d}" for mod, deps in graph.items() if _stage(mod) == "report"
+                   for d in deps
+                   if _stage(d) == "experiment" and d not in REPORT_READS_OF_EXPERIMENT)
+    assert not wrong, ("the report imports experiment modules other than the results "
+                       "folder's (move what it needs to a lower stage): " + ", ".join(wrong))
+    assert any(_stage(m) == "report" for m in graph)  # (the stage is where RANK says)
+
+
 def test_cycle_detector_names_a_cycle():
     g = {"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}
     assert find_cycle(g) == ["a", "b", "c", "a"]
