@@ -147,6 +147,9 @@ def test_the_documented_metric_is_accepted_and_computes_its_value(spread, tmp_pa
     assert tables.PREDICTORS[-1] == "contact_spread" and "contact_spread" in tables.PREDICTORS
     assert tables.METRIC_LABEL["contact_spread"] == "contact spread"
     assert metric_registry.legend().endswith("; " + spread.legend)
+    from harness.report import execution, strategies
+    assert execution.EXECUTION_METRICS[-1] == "contact_spread"
+    assert "contact_spread" not in strategies.EPS_COLUMNS
 
 
 def test_the_documented_report_section_renders_in_its_place(tmp_path):

@@ -1,18 +1,22 @@
 """The metric registry: one entry per metric, the list every other list of metrics is read
 from — ScoreConfig's validation (so the TOML's ``[metrics] metrics`` and ``harness score
 --metrics``), the grasps.csv columns (GraspScores.to_columns), the report's predictors,
-their labels and the legend of its predictor table; tests/analytic/test_metric_registry.py
-checks docs/metrics.md's and docs/formats.md's tables against it.
+their labels, the legend of its predictor table, the epsilon its strategy comparison
+normalises and the metrics its execution-noise table ranks, summary.csv's epsilon columns
+and the metrics `harness evaluate` computes; tests/analytic/test_metric_registry.py checks
+docs/metrics.md's and docs/formats.md's tables against it.
 
 An entry (:class:`Metric`) names the metric as the TOML and the CLI do and lists its
 grasps.csv columns (:class:`Column`: the report's label, flag / score / probability, its
-place among the report's predictors), the metrics it needs first, whether the default
-selection has it, its phrase in the report's legend, the ScoreConfig fields written as
-columns with it, and the function that computes it on a batch (:class:`MetricBatch` in,
-``{column: (G,) array}`` out, vectorised over the grasps). harness.analytic.metrics
-registers the built-ins in the order of their columns; l1, linf, volume, exact and
-linf_exact have no function of their own: one pass over the grasps' L1 hulls computes
-them together (metrics._score). A new metric is one entry (docs/extending.md).
+place among the report's predictors, whether it is an epsilon, whether summary.csv
+summarises it, its place in the execution-noise table), the metrics it needs first,
+whether the default selection has it, its phrase in the report's legend, the ScoreConfig
+fields written as columns with it, the contacts it models, and the function that computes
+it on a batch (:class:`MetricBatch` in, ``{column: (G,) array}`` out, vectorised over the
+grasps). harness.analytic.metrics registers the built-ins in the order of their columns;
+l1, linf, volume, exact and linf_exact have no function of their own: one pass over the
+grasps' L1 hulls computes them together (metrics._score). A new metric is one entry
+(docs/extending.md).
 """
 
 from __future__ import annotations
@@ -35,6 +39,13 @@ class Column:
     label: str | None = None  # its name in the report; None: not a predictor of the hold
     kind: str = SCORE  # FLAG (a binary predictor), SCORE or PROBABILITY (P(FC)-like)
     rank: float = math.inf  # place among the report's predictors (ties: registration order)
+    # a Ferrari-Canny epsilon (a wrench-space margin): the report's strategy comparison
+    # may normalise it per object (the first present, in the predictors' order)
+    epsilon: bool = False
+    summary: bool = False  # summary.csv has its mean and median per object x strategy x mu
+    # place of a score / probability predictor in the report's execution-noise table
+    # (ties: registration order); None: not ranked there
+    execution_rank: float | None = math.inf
 
 
 @dataclass(frozen=True, eq=False)
@@ -62,6 +73,9 @@ class Metric:
     default: bool = False  # in ScoreConfig's default selection
     legend: str = ""  # its phrase in the legend of report.md's predictor table
     parameters: tuple[str, ...] = ()  # ScoreConfig fields written as columns (after mu)
+    # the fingertip contacts it models (SceneConfig.contact_model: "point" or "soft"); a
+    # sweep of point contacts (harness evaluate's) computes the point-contact metrics
+    contact_model: str = "point"
 
     def __post_init__(self) -> None:
         if not (self.name.isidentifier() and self.name == self.name.lower()):
@@ -125,6 +139,42 @@ def predictors(kind: str | None = None) -> tuple[str, ...]:
     return tuple(c.name for c in cols if kind is None or c.kind == kind)
 
 
+def epsilons() -> tuple[str, ...]:
+    """The predictor columns that are an epsilon (``Column.epsilon``), in the report's
+    order."""
+    eps = {c.name for m in REGISTRY.values() for c in m.columns if c.epsilon}
+    return tuple(c for c in predictors() if c in eps)
+
+
+def execution_predictors() -> tuple[str, ...]:
+    """The score and probability predictors the report's execution-noise table ranks,
+    in its order (``Column.execution_rank``; ties: registration order)."""
+    cols = [c for m in REGISTRY.values() for c in m.columns
+            if c.label is not None and c.kind != FLAG and c.execution_rank is not None]
+    return tuple(c.name for c in sorted(cols, key=lambda c: c.execution_rank))
+
+
+def summary_columns() -> tuple[str, ...]:
+    """The columns summary.csv gives a mean and median of (``Column.summary``), in
+    registration order."""
+    return tuple(c.name for m in REGISTRY.values() for c in m.columns if c.summary)
+
+
+def metric_of(column: str) -> str:
+    """The name of the metric that writes ``column`` (KeyError for another column)."""
+    for m in REGISTRY.values():
+        if column in m.column_names:
+            return m.name
+    raise KeyError(column)
+
+
+def compared(contact_model: str = "point") -> tuple[str, ...]:
+    """The metrics the report compares (a predictor column) that model
+    ``contact_model`` contacts, in registry order."""
+    return tuple(n for n, m in REGISTRY.items() if m.contact_model == contact_model
+                 and any(c.label is not None for c in m.columns))
+
+
 def labels() -> dict[str, str]:
     """{predictor column: the report's label}."""
     return {c.name: c.label for m in REGISTRY.values() for c in m.columns
@@ -179,5 +229,6 @@ class LabelView(Mapping):
 
 
 __all__ = ["FLAG", "PROBABILITY", "REGISTRY", "SCORE", "Column", "LabelView", "Metric",
-           "MetricBatch", "View", "default_names", "labels", "legend", "names", "predictors",
-           "register_metric", "with_needs"]
+           "MetricBatch", "View", "compared", "default_names", "epsilons",
+           "execution_predictors", "labels", "legend", "metric_of", "names", "predictors",
+           "register_metric", "summary_columns", "with_needs"]

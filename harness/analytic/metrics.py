@@ -117,25 +117,37 @@ def _soft(b: MetricBatch) -> dict[str, np.ndarray]:
 
 
 # l1 ... linf_exact: computed together in one pass over the L1 hulls (_score); a column's
-# rank is its place among the report's predictors
+# rank is its place among the report's predictors, its execution_rank its place in the
+# execution-noise table (the order that table has always had)
 for _metric in (
-    Metric("l1", (Column("force_closure", "FC", FLAG, 0), Column("eps_l1", "ε_L1", SCORE, 2)),
+    Metric("l1", (Column("force_closure", "FC", FLAG, 0),
+                  Column("eps_l1", "ε_L1", SCORE, 2, epsilon=True, summary=True,
+                         execution_rank=0)),
            needs=(), default=True,
            legend="FC = force_closure and ε_L1 / ε_Linf = eps_l1 / eps_linf with 8-edge cones"),
-    Metric("linf", (Column("eps_linf", "ε_Linf", SCORE, 4),), default=True),  # legend: l1's
-    Metric("volume", (Column("volume", "GWS volume", SCORE, 7),), default=True,
-           legend="GWS volume = volume"),
-    Metric("exact", (Column("eps_l1_exact", "exact ε_L1", SCORE, 3),
+    Metric("linf", (Column("eps_linf", "ε_Linf", SCORE, 4, epsilon=True, summary=True,
+                           execution_rank=1),),
+           default=True),  # legend: l1's
+    Metric("volume", (Column("volume", "GWS volume", SCORE, 7, execution_rank=5),),
+           default=True, legend="GWS volume = volume"),
+    Metric("exact", (Column("eps_l1_exact", "exact ε_L1", SCORE, 3, epsilon=True,
+                            execution_rank=2),
                      Column("fc_exact", "FC (circular)", FLAG, 1)),
            legend="FC (circular) = fc_exact and exact ε_L1 = eps_l1_exact with circular cones"),
-    Metric("linf_exact", (Column("eps_linf_exact"),)),  # written, not ranked as a predictor
-    Metric("robust", (Column("eps_robust", "robust ε_L1", SCORE, 5),
-                      Column("p_fc", "P(FC)", PROBABILITY, 6)), compute=_robust,
+    # written, not ranked as a predictor
+    Metric("linf_exact", (Column("eps_linf_exact", epsilon=True),)),
+    Metric("robust", (Column("eps_robust", "robust ε_L1", SCORE, 5, epsilon=True,
+                             execution_rank=3),
+                      Column("p_fc", "P(FC)", PROBABILITY, 6, execution_rank=4)),
+           compute=_robust,
            legend="robust ε_L1 = eps_robust and P(FC) = p_fc (their FC fraction over "
                   "perturbed copies)"),
-    Metric("l1_soft", (Column("eps_l1_soft", "soft ε_L1", SCORE, 9),
+    # soft-finger contacts: not in harness evaluate's point-contact sweep, and left out of
+    # the execution-noise table (which never ranked it)
+    Metric("l1_soft", (Column("eps_l1_soft", "soft ε_L1", SCORE, 9, epsilon=True,
+                              execution_rank=None),
                        Column("fc_soft", "FC (soft)", FLAG, 8)), compute=_soft,
-           parameters=("torsion_m",),
+           parameters=("torsion_m",), contact_model="soft",
            legend="FC (soft) = fc_soft and soft ε_L1 = eps_l1_soft with soft-finger contacts "
                   "(torsion about the normals, when computed)"),
 ):

@@ -116,7 +116,13 @@ def guess_scale(extent: float, notes: list[str] | None = None) -> tuple[float, s
 
 def raw_config(objects: list[str], scale: float, opts: EvaluateOptions) -> dict[str, Any]:
     """The TOML document (``{section: {key: value}}``) of the evaluate sweep."""
+    from harness.analytic import metric_registry
+    from harness.analytic.metrics import METRICS  # noqa: F401  (registers the built-ins)
+    from harness.sim.scene import SceneConfig
     name = opts.name or default_name(objects)
+    # every metric the report compares that models the contacts of the sweep's scene
+    # (the default, point contacts): l1, linf, volume, exact, robust
+    metrics = list(metric_registry.compared(SceneConfig.contact_model))
     return {
         "sweep": {"name": name, "seed": opts.seed, "output": opts.output,
                   "repetitions": opts.repetitions},
@@ -134,7 +140,7 @@ def raw_config(objects: list[str], scale: float, opts: EvaluateOptions) -> dict[
             "max_grasps": 20000, "keep_grasps": opts.keep_grasps,
         },
         "friction": {"mu": list(opts.mu)},
-        "metrics": {"metrics": ["l1", "linf", "volume", "exact", "robust"]},
+        "metrics": {"metrics": metrics},
         "simulation": {"capacities": ["l1", "linf"]},
         "disturbances": {"magnitudes": [0.1, 0.25], "directions": "axes", "mode": "fixed"},
     }

@@ -93,6 +93,16 @@ def merge_results(cfg: ExperimentConfig, out_dir: Path, tasks: list[Task],
     return bad
 
 
+def summary_columns(cfg: ExperimentConfig, grasps) -> list[str]:
+    """The columns summary.csv gives a mean and median of (the metric registry's
+    Column.summary: eps_l1, eps_linf) whose metric this config scores ([metrics] metrics;
+    l1 always) or that the tables hold: metrics = ["l1", "volume"] has no eps_linf, and
+    the summary raised KeyError 'eps_linf' after every task had run."""
+    from harness.analytic import metric_registry as registry
+    return [c for c in registry.summary_columns()
+            if c in grasps or cfg.score.wants(registry.metric_of(c))]
+
+
 def summarize(cfg: ExperimentConfig, tasks: list[Task], grasps, timings):
     """One row per object × strategy × mu (config order); deterministic columns only."""
     import pandas as pd
@@ -100,11 +110,7 @@ def summarize(cfg: ExperimentConfig, tasks: list[Task], grasps, timings):
     from harness.core.stats import cluster_bootstrap_ci
     rows = []
     groups = dict.fromkeys((t.object_name, t.strategy, t.mu) for t in tasks)
-    # The epsilon columns of the metrics this config scores ([metrics] metrics; eps_l1
-    # always), or that the tables hold: metrics = ["l1", "volume"] has no eps_linf, and
-    # the summary raised KeyError 'eps_linf' after every task had run.
-    eps_cols = [c for c in ("eps_l1", "eps_linf")
-                if c == "eps_l1" or c in grasps or cfg.score.wants(c.removeprefix("eps_"))]
+    eps_cols = summary_columns(cfg, grasps)
     for obj, strat, mu in groups:
         sel = (grasps["object"] == obj) & (grasps["strategy"] == strat) & (grasps["mu"] == mu)
         g = grasps[sel] if len(grasps) else grasps

@@ -21,6 +21,7 @@ import math
 
 import numpy as np
 
+from harness.analytic import metric_registry as registry
 from harness.core.stats import (
     BOOTSTRAP,
     auc,
@@ -32,8 +33,9 @@ from harness.core.stats import (
 from harness.report.tables import as_float
 from harness.report.values import ci_text, metric_label, num, num_text
 
-# The metrics the table ranks (those present with a finite value are used).
-EXECUTION_METRICS = ("eps_l1", "eps_linf", "eps_l1_exact", "eps_robust", "p_fc", "volume")
+# The metrics the table ranks (those present with a finite value are used): the
+# registry's score and probability predictors in its execution_rank order.
+EXECUTION_METRICS = registry.View(registry.execution_predictors)
 OUTCOMES = ("hold_probability", "end_to_end")
 AUC_THRESHOLD = 0.5
 

@@ -7,15 +7,19 @@ import math
 
 import numpy as np
 
+from harness.analytic import metric_registry as registry
 from harness.core.stats import BOOTSTRAP, resample_counts, seeded_rng
 from harness.report.hold import hold_summary
 from harness.report.tables import as_float, population
 from harness.report.values import num
 
+# The ε predictors (the registry's Column.epsilon), in the report's order: ε_L1 first.
+EPS_COLUMNS = registry.View(registry.epsilons)
+
 
 def eps_column(g) -> str | None:
     """The ε the strategy comparison uses: ε_L1 (8-edge), else the first ε present."""
-    for c in ("eps_l1", "eps_l1_exact", "eps_linf", "eps_robust"):
+    for c in EPS_COLUMNS:
         if c in g and len(g) and np.isfinite(as_float(g[c])).any():
             return c
     return None

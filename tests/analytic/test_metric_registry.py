@@ -118,3 +118,46 @@ def test_registering_refuses_what_would_be_two_definitions():
     with pytest.raises(ValueError, match="lower-case identifier"):
         registry.Metric("Bad-Name", (col("x"),))
     assert registry.REGISTRY == before
+
+
+def test_the_lists_of_metrics_outside_the_registry_are_read_from_it():
+    """The execution-noise table's metrics, the strategy comparison's ε, summary.csv's ε
+    columns and harness evaluate's metrics: each is the registry's, and for the
+    built-ins what it was as a literal; a metric registered later shows up in each."""
+    from types import SimpleNamespace
+
+    import pandas as pd
+
+    from harness.experiment.evaluate import EvaluateOptions, raw_config
+    from harness.experiment.merge import summary_columns
+    from harness.report import execution, strategies
+
+    def evaluate_metrics():
+        return raw_config(["box"], 1.0, EvaluateOptions())["metrics"]["metrics"]
+
+    def summarised(*metrics):
+        return summary_columns(SimpleNamespace(score=ScoreConfig(metrics=metrics)),
+                               pd.DataFrame())
+
+    assert tuple(execution.EXECUTION_METRICS) == (
+        "eps_l1", "eps_linf", "eps_l1_exact", "eps_robust", "p_fc", "volume")
+    assert tuple(strategies.EPS_COLUMNS)[:4] == (
+        "eps_l1", "eps_l1_exact", "eps_linf", "eps_robust")
+    assert summarised("l1") == ["eps_l1"] and summarised("l1", "linf") == [
+        "eps_l1", "eps_linf"]
+    assert evaluate_metrics() == ["l1", "linf", "volume", "exact", "robust"]
+    before = list(registry.REGISTRY)
+    col = registry.Column("eps_wide", "wide ε", registry.SCORE, epsilon=True, summary=True)
+    try:
+        registry.register_metric(registry.Metric(
+            "wide", (col,), compute=lambda b: {"eps_wide": np.zeros(len(b.points))}))
+        assert execution.EXECUTION_METRICS[-1] == "eps_wide"
+        assert strategies.EPS_COLUMNS[-1] == "eps_wide"
+        assert strategies.eps_column(pd.DataFrame({"eps_wide": [0.1]})) == "eps_wide"
+        assert summarised("l1", "wide") == ["eps_l1", "eps_wide"]
+        assert "eps_wide" not in summarised("l1")   # not scored, not in the tables
+        assert evaluate_metrics()[-1] == "wide"
+    finally:
+        registry.REGISTRY.pop("wide", None)
+    assert list(registry.REGISTRY) == before
+    assert "eps_wide" not in execution.EXECUTION_METRICS
