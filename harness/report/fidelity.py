@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from harness.core.stats import spearman
-from harness.report.tables import as_bool, as_float
+from harness.report.tables import PREDICTORS, as_bool, as_float
 from harness.sim import protocol
 from harness.sim.shake import NOT_DISTURBED_STATUSES, TRIAL_STATUSES
 
@@ -99,7 +99,8 @@ def grasp_outcomes(trials, grasps=None):
     """One row per grasp unit: keys, condition, ``settled``, ``not_disturbed_status`` ('' if
     settled), ``trials`` / ``trials_held`` (controls excluded), ``hold_rate`` and
     ``held_all`` (end to end: False for a unit that never settled or had no trial).
-    Score columns of ``grasps`` (eps_l1, eps_linf, force_closure, ...) are merged in."""
+    The predictor columns of ``grasps`` (the metric registry's: force_closure, eps_l1, ...)
+    are merged in."""
     import pandas as pd
     t = _with_grasp_info(grasps, trials)
     keys = _present(t, GRASP_KEYS) + _present(t, CONDITION_KEYS)
@@ -141,8 +142,7 @@ def grasp_outcomes(trials, grasps=None):
         (out["trials_held"] == out["trials"])
     if grasps is not None and len(grasps):
         gk = [c for c in _present(out, GRASP_KEYS) if c in grasps.columns]
-        score = [c for c in ("force_closure", "eps_l1", "eps_linf", "eps_l1_exact",
-                             "eps_robust", "p_fc") if c in grasps.columns and c not in out]
+        score = [c for c in PREDICTORS if c in grasps.columns and c not in out]
         if gk and score:
             out = out.merge(grasps[gk + score].drop_duplicates(subset=gk), on=gk, how="left")
     return out
