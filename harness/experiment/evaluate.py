@@ -116,7 +116,13 @@ def guess_scale(extent: float, notes: list[str] | None = None) -> tuple[float, s
 
 def raw_config(objects: list[str], scale: float, opts: EvaluateOptions) -> dict[str, Any]:
     """The TOML document (``{section: {key: value}}``) of the evaluate sweep."""
+    from harness.analytic import metric_registry
+    from harness.analytic.metrics import METRICS  # noqa: F401  (registers the built-ins)
+    from harness.sim.scene import SceneConfig
     name = opts.name or default_name(objects)
+    # every metric the report compares that models the contacts of the sweep's scene
+    # (the default, point contacts): l1, linf, volume, exact, robust
+    metrics = list(metric_registry.compared(SceneConfig.contact_model))
     return {
         "sweep": {"name": name, "seed": opts.seed, "output": opts.output,
                   "repetitions": opts.repetitions},
@@ -134,7 +140,7 @@ def raw_config(objects: list[str], scale: float, opts: EvaluateOptions) -> dict[
             "max_grasps": 20000, "keep_grasps": opts.keep_grasps,
         },
         "friction": {"mu": list(opts.mu)},
-        "metrics": {"metrics": ["l1", "linf", "volume", "exact", "robust"]},
+        "metrics": {"metrics": metrics},
         "simulation": {"capacities": ["l1", "linf"]},
         "disturbances": {"magnitudes": [0.1, 0.25], "directions": "axes", "mode": "fixed"},
     }
@@ -150,7 +156,7 @@ def default_name(objects: list[str]) -> str:
 def resolve_objects(names: list[str]) -> list[str]:
     """Mesh paths made absolute (they are given relative to the working directory, and the
     config's base is elsewhere); built-in and model names unchanged."""
-    from harness.experiment.sections import is_named_object
+    from harness.geometry.models import is_named_object
     out = []
     for n in names:
         if is_named_object(n):
@@ -176,8 +182,8 @@ def scale_for(objects: list[str], scale: float | None, say) -> float:
     import warnings
 
     from harness.core.errors import HarnessWarning
-    from harness.experiment.sections import is_named_object
     from harness.geometry.loading import read_extent
+    from harness.geometry.models import is_named_object
     files = [o for o in objects if not is_named_object(o)]
     if scale is not None or not files:
         return 1.0 if scale is None else float(scale)

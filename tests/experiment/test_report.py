@@ -18,7 +18,7 @@ from sklearn.metrics import roc_auc_score
 
 from harness.core.grasps import INDEX_COLUMNS, NORMAL_COLUMNS, POINT_COLUMNS
 from harness.core.testing import assert_arrays_close
-from harness.experiment.report import (
+from harness.report import (
     auc,
     auc_bootstrap_ci,
     binned_hold_rate,
@@ -334,7 +334,7 @@ def test_strategy_table_fc_grasps_per_second_and_distinct_contacts(tmp_path, rng
     g2 = df.drop(columns=INDEX_COLUMNS)
     g2.loc[1, POINT_COLUMNS[:3]] = g2.loc[0, POINT_COLUMNS[:3]].to_numpy()  # one shared point
     g2.loc[1, ["task_id", "strategy"]] = g2.loc[0, ["task_id", "strategy"]].to_numpy()
-    from harness.experiment.report import distinct_contacts
+    from harness.report import distinct_contacts
     sub = g2.iloc[:2]
     assert distinct_contacts(sub) == 7
     md_nums = write_report(tmp_path)
@@ -417,7 +417,7 @@ def test_hold_vs_eps_legend_is_outside_the_axes(tmp_path, rng):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     df, _ = _synthetic(tmp_path, rng, n=60)
-    from harness.experiment.report import plots as report  # where _save is looked up
+    from harness.report import plots as report  # where _save is looked up
     seen = {}
     orig = report._save
 
@@ -500,6 +500,28 @@ def test_report_on_a_folder_without_tables_is_refused(tmp_path):
         write_report(tmp_path)
 
 
+def test_the_report_reads_config_toml_as_toml_not_as_this_versions_config(tmp_path):
+    """The report reads the folder only: a key this version does not know (renamed since)
+    does not matter, relative mesh paths are the file's folder's, a key left out takes
+    the stage's default, and a value that is not a number takes it with a note."""
+    from harness.core import defaults
+    from harness.core.errors import ConfigError
+    from harness.report.markdown import report_config
+    from harness.sim.hand import HandConfig
+    (tmp_path / "config.toml").write_text(
+        '[objects]\nnames = ["box", "meshes/part.stl"]\nscale = "mm"\n\n'
+        "[simulation]\ngrip_force_n = 7\nrenamed_since = 1\n")
+    cfg = report_config(tmp_path)
+    assert cfg["sources"] == {"box": "box",
+                              "part": str(tmp_path.resolve() / "meshes" / "part.stl")}
+    assert cfg["scale"] == 1.0 and cfg["density"] == defaults.DENSITY
+    assert cfg["grip_force_n"] == 7.0 != HandConfig().grip_force_n
+    assert cfg["note"] == "scale = 'mm' in config.toml is not a number; 1 used"
+    (tmp_path / "config.toml").write_text("[objects\n")
+    with pytest.raises(ConfigError, match="config.toml: not valid TOML"):
+        report_config(tmp_path)
+
+
 def test_bisection_numbers_use_each_grasps_weakest_direction(tmp_path, rng):
     from scipy.stats import spearmanr
     df, _ = _synthetic(tmp_path, rng, n=20)
@@ -519,7 +541,7 @@ def test_bisection_numbers_use_each_grasps_weakest_direction(tmp_path, rng):
 
 
 def test_contact_visibility_faces_the_camera_and_is_not_occluded():
-    from harness.experiment.report import _eye, visible_contacts
+    from harness.report import _eye, visible_contacts
     # a wall: the unit square in the plane x = 1 (two triangles)
     verts = np.array([[1.0, -1, -1], [1, 1, -1], [1, 1, 1], [1, -1, 1]])
     faces = np.array([[0, 1, 2], [0, 2, 3]])
@@ -537,7 +559,7 @@ def test_break_predictors_rank_the_metrics_by_spearman_with_the_weakest_break(tm
     """Ramp profile: every trial breaks; the break, not 'held', is the outcome."""
     from scipy.stats import spearmanr
 
-    from harness.experiment.stats import resampled_spearman as _resampled_spearman
+    from harness.core.stats import resampled_spearman as _resampled_spearman
     df, _ = _synthetic(tmp_path, rng, n=40, unsettled=0.0)
     tr = pd.read_csv(tmp_path / "trials.csv")
     tr["profile"] = "ramp"
@@ -636,7 +658,7 @@ def test_fc_rate_is_a_lower_bound_where_the_cap_was_hit(tmp_path, rng):
 
 
 def test_reliability_bins_are_mean_predicted_probabilities(rng):
-    from harness.experiment.stats import reliability_bins, wilson_interval
+    from harness.core.stats import reliability_bins, wilson_interval
     p = np.r_[np.ones(60), rng.uniform(0, 1, 140)]  # P(FC) = 1 for many grasps
     y = rng.random(200) < p
     bins = reliability_bins(p, y, n_bins=10)
@@ -720,7 +742,7 @@ def test_a_rerun_keeps_the_pngs_whose_inputs_did_not_change(tmp_path, rng):
 
 def test_pictures_in_a_worker_equal_pictures_drawn_here(tmp_path, rng, monkeypatch):
     """The forked picture worker and the in-process fallback write the same PNG."""
-    from harness.experiment.report import pictures
+    from harness.report import pictures
     df, _ = _synthetic(tmp_path, rng, n=12)
     g = prepare_grasps(df)
     (tmp_path / "a").mkdir()
@@ -740,7 +762,7 @@ def test_the_report_sections_are_the_registry_in_its_order():
     """docs/formats.md names report.md's sections as the registry lists them."""
     from pathlib import Path
 
-    from harness.experiment.report.sections import SECTIONS
+    from harness.report.sections import SECTIONS
     doc = (Path(__file__).resolve().parents[2] / "docs" / "formats.md").read_text()
     names = ", ".join(f"`{s.name}`" for s in SECTIONS)
-    assert f"(the registry `harness.experiment.report.sections`): {names}, then" in doc
+    assert f"(the registry `harness.report.sections`): {names}, then" in doc

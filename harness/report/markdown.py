@@ -8,73 +8,71 @@ from pathlib import Path
 from harness.core import defaults
 from harness.core.errors import HarnessError
 from harness.core.io import note_written, write_atomic, write_json_atomic
-from harness.experiment.report.drawn import Drawn, mesh_stat
-from harness.experiment.report.pictures import (
+from harness.report.drawn import Drawn, mesh_stat
+from harness.report.pictures import (
     PicturesInBackground,
     headline_metric,
     picture_file_name,
 )
-from harness.experiment.report.plots import (
+from harness.report.plots import (
     plot_breaking,
     plot_eps_by_strategy,
     plot_hold_vs_eps,
     plot_reliability,
     plot_roc,
 )
-from harness.experiment.report.sections import ReportInputs, compute_numbers, render_sections
-from harness.experiment.report.tables import (
+from harness.report.sections import ReportInputs, compute_numbers, render_sections
+from harness.report.tables import (
     METRIC_LABEL,
     load_tables,
     prepare_grasps,
 )
-from harness.experiment.report.values import json_ready
+from harness.report.values import json_ready
 
 COMMON_MD = Path("common") / "common.md"  # the [common_grasp] section's (common_grasp_section)
-
-
-def _resolved_config(out_dir: Path):
-    """The sweep's resolved config.toml (a ConfigError names the file when it is broken)."""
-    from harness.experiment.config import load_config
-    path = out_dir / "config.toml"
-    if not path.is_file():
-        raise HarnessError(f"{out_dir}: no config.toml; is this the results folder of a "
-                           "sweep (harness run)?")
-    return load_config(path)
 
 
 def report_config(out_dir: Path) -> dict:
     """What the report needs from config.toml: ``sources`` {object name in the tables:
     what load_object gets}, ``scale``, ``density``, ``grip_force_n`` and ``note``.
 
-    A results folder outlives the code that wrote it: when its config.toml no longer
-    validates (a key renamed since), these few values are read from the raw TOML and
-    ``note`` says so, so that the tables can still be reported."""
+    Read from the file as TOML, not validated as an experiment config: the report reads
+    the results folder only, and a folder outlives the code that wrote it (a key renamed
+    since does not stop its tables being reported). A resolved config.toml has every key
+    and absolute mesh paths; a key left out takes the stage's default, and a value that is
+    not a number takes it too, with ``note`` saying so."""
     import tomllib
 
     from harness.core.errors import ConfigError
+    from harness.geometry.models import object_source
+    from harness.sim.hand import HandConfig
+    path = out_dir / "config.toml"
+    if not path.is_file():
+        raise HarnessError(f"{out_dir}: no config.toml; is this the results folder of a "
+                           "sweep (harness run)?")
     try:
-        cfg = _resolved_config(out_dir)
-    except ConfigError as exc:
-        from harness.experiment.sections import is_named_object, resolve_mesh_path
-        from harness.sim.hand import HandConfig
-        try:
-            raw = tomllib.loads((out_dir / "config.toml").read_text())
-        except (tomllib.TOMLDecodeError, UnicodeDecodeError):
-            raise exc from None
-        objs = raw.get("objects", {})
-        names = [str(n) for n in objs.get("names", [])]
-        return {"sources": {Path(n).stem: n if is_named_object(n)
-                            else str(resolve_mesh_path(n, out_dir)) for n in names},
-                "scale": float(objs.get("scale", 1.0)),
-                "density": float(objs.get("density", defaults.DENSITY)),
-                "grip_force_n": float(raw.get("simulation", {}).get(
-                    "grip_force_n", HandConfig().grip_force_n)),
-                "note": f"config.toml does not validate with this version of the harness "
-                        f"({exc}); objects, scale, density and grip force were read from "
-                        "the raw file"}
-    return {"sources": {Path(n).stem: cfg.object_source(n) for n in cfg.objects.names},
-            "scale": cfg.objects.scale, "density": cfg.objects.density,
-            "grip_force_n": cfg.scene.hand.grip_force_n, "note": ""}
+        raw = tomllib.loads(path.read_text())
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"{path}: not valid TOML: {exc}") from exc
+    objs, sim = (raw.get(k) if isinstance(raw.get(k), dict) else {}
+                 for k in ("objects", "simulation"))
+    notes: list[str] = []
+
+    def number(table: dict, key: str, default: float) -> float:
+        v = table.get(key, default)
+        if isinstance(v, bool) or not isinstance(v, int | float):
+            notes.append(f"{key} = {v!r} in config.toml is not a number; {default:g} used")
+            return float(default)
+        return float(v)
+
+    base = path.resolve().parent  # as the sweep read it: paths relative to the file
+    names = objs.get("names", [])
+    names = [str(n) for n in names] if isinstance(names, list) else []
+    return {"sources": {Path(n).stem: object_source(n, base) for n in names},
+            "scale": number(objs, "scale", 1.0),
+            "density": number(objs, "density", defaults.DENSITY),
+            "grip_force_n": number(sim, "grip_force_n", HandConfig().grip_force_n),
+            "note": "; ".join(notes)}
 
 
 def write_report(out_dir: str | Path, progress=None) -> dict:
@@ -83,7 +81,7 @@ def write_report(out_dir: str | Path, progress=None) -> dict:
     ``progress(text)`` is told each stage as it starts (``harness report`` prints them on
     stderr). report.json's ``tables`` records the rows / bytes / SHA-256 of the tables
     read, which ``harness report`` checks before trusting them again
-    (:mod:`~harness.experiment.report.folder`). A folder with a common-grasp output
+    (:mod:`~harness.report.folder`). A folder with a common-grasp output
     (``common/common.md``, the [common_grasp] section) gets it in the report; one with only
     that output (no grasp sweep) a report of it alone."""
     import warnings
@@ -104,7 +102,7 @@ def write_report(out_dir: str | Path, progress=None) -> dict:
 def _write_report_files(out_dir: Path, say) -> dict:
     """write_report once report.md is safe to replace: the tables read, the pictures
     started in the background, then _write_report."""
-    from harness.experiment.report.folder import table_digests
+    from harness.report.folder import table_digests
     if not (out_dir / "grasps.csv").is_file() and (out_dir / COMMON_MD).is_file():
         return _write_common_only_report(out_dir)
     # (said once the tables loaded: a folder that has none fails with its one line)
@@ -151,7 +149,7 @@ def _write_report(out_dir: Path, say, digests, tables, cfg, g, pictures_job, dra
                ("breaking_vs_eps.png", lambda p: len(g) and plot_breaking(g, trials, grip, p))]
     drawers.append(("calibration.png", lambda p: len(g) and plot_reliability(g, p)))
     if nums["fidelity"]:
-        from harness.experiment.report.fidelity import plot_break_vs_capacity
+        from harness.report.fidelity import plot_break_vs_capacity
         drawers.append(("fidelity.png", lambda p: plot_break_vs_capacity(trials, p)))
     keys = {name: drawn.key("plot", name, data, grip) for name, _ in drawers}
     kept = [name for name, _ in drawers if drawn.kept(name, keys[name])]
@@ -185,7 +183,7 @@ def _write_report(out_dir: Path, say, digests, tables, cfg, g, pictures_job, dra
 
 def _markdown(out_dir: Path, nums: dict, tables: dict, g, plots: dict) -> str:
     L = [f"# Sweep report: {out_dir.name}", ""]
-    L += render_sections(nums, ReportInputs(tables, g))  # harness.experiment.report.sections
+    L += render_sections(nums, ReportInputs(tables, g))  # harness.report.sections
     L += _plots_section(nums, plots)
     L += _common_section(out_dir)
     L += ["Every number above is in report.json. Files: grasps.csv, trials.csv, summary.csv "
