@@ -4,6 +4,29 @@ from __future__ import annotations
 
 from harness.report.values import ci_text, metric_label, num_text, rate_text
 
+# Every kind of sentence Findings can say, by a phrase only that kind contains (each is in
+# this module's text; tests/experiment/test_findings_sentences.py makes a folder that
+# triggers each one and checks that it, and no wrong one, is said).
+SENTENCES = {
+    "metric": "- **Metric**: among force-closure grasps",
+    "metric_conditional": ". Conditional on settling: ",
+    "metric_none": "- **Metric**: no answer among force-closure grasps",
+    "hold": "- **Hold**: ",
+    "eps": "- **ε**: ",
+    "speed": "- **Speed**: distinct FC grasps per second of planning",
+    "speed_uncapped": "found_total counts every distinct grasp the budget found",
+    "speed_capped": "`found` stops at max_grasps = ",
+    "speed_cap_unknown": "planner.max_grasps in config.toml is not a grasp count",
+    "lost": "- **Lost before the disturbance**: ",
+    "lost_empty_tasks": "tasks that found no grasp: ",
+    "lost_all_found": "every task found grasps",
+    "lost_failed_tasks": "failed tasks: ",
+    "lost_never_settled": "grasp units never disturbed (did not settle), by status: ",
+    "lost_all_settled": "every shaken grasp settled",
+    "lost_geometry": "geometry check (geometry_mismatch: ",
+    "not_computed": "- **Not computed** in this sweep",
+}
+
 
 def findings_section(nums: dict) -> list[str]:
     """The answers, a line each, with the evidence that decides them."""
@@ -109,9 +132,10 @@ def _strategy_findings(f: dict, nums: dict) -> list[str]:
             if best_exact is not None:
                 t += (f"; the fastest rate not bounded by the cap (tasks below it) is "
                       f"{best_exact['strategy']}'s {rate_text(best_exact['fc_per_s_uncapped'])}/s")
-        elif cap is None:
-            t += ". (max_grasps unknown: config.toml unreadable; a capped rate would be a "\
-                 "lower bound)"
+        elif cap is None and nums.get("max_grasps_state") == "not a count":
+            # (unset is no cap at all: found is then every grasp the budget found)
+            t += (". (planner.max_grasps in config.toml is not a grasp count, so whether a "
+                  "task hit the cap is unknown; a capped rate would be a lower bound)")
         L.append(t + ".")
     return L
 

@@ -42,11 +42,17 @@ from harness.report.values import json_records, num
 
 
 def strategy_numbers(g, tables: dict) -> dict:
-    """The strategy table, with the config's max_grasps (None when unset or unreadable)."""
+    """The strategy table, with the config's max_grasps (None when unset or not a count)
+    and which: ``max_grasps_state`` "set", "unset" (no key: a sweep without a cap writes
+    its None as a comment) or "not a count" (a value that is no positive integer; the
+    report refuses a folder whose config.toml is missing or not TOML)."""
     cfg = tables.get("config") or {}
-    max_grasps = (cfg.get("planner") or {}).get("max_grasps")
-    max_grasps = int(max_grasps) if isinstance(max_grasps, int) and max_grasps > 0 else None
-    return {"max_grasps": max_grasps,
+    planner = cfg.get("planner") if isinstance(cfg.get("planner"), dict) else {}
+    raw = planner.get("max_grasps")
+    ok = isinstance(raw, int) and not isinstance(raw, bool) and raw > 0
+    max_grasps = int(raw) if ok else None
+    state = "set" if ok else ("unset" if raw is None else "not a count")
+    return {"max_grasps": max_grasps, "max_grasps_state": state,
             "strategies": strategy_rows(g, tables["timings"], max_grasps)}
 
 

@@ -1,0 +1,124 @@
+"""Every kind of sentence report.md's Findings can say (harness.report.markdown_findings
+.SENTENCES) is said by a report built here from a folder that triggers it, and not where
+its trigger is absent; each sentence's phrase is in the module's text, so a reworded
+sentence fails here until its entry follows."""
+
+from __future__ import annotations
+
+import inspect
+
+import numpy as np
+import pandas as pd
+import pytest
+from test_report import _synthetic
+
+from harness.report import markdown_findings, write_report
+from harness.report.markdown_findings import SENTENCES
+
+
+def _findings(folder) -> str:
+    write_report(folder)
+    md = (folder / "report.md").read_text()
+    return md.split("## Findings", 1)[1].split("\n## ", 1)[0]
+
+
+def _exact_rates(folder) -> None:
+    tm = pd.read_csv(folder / "timings.csv")
+    tm["found_total"] = tm["found"]
+    tm.to_csv(folder / "timings.csv", index=False)
+
+
+def _case_base(folder, rng):
+    """Both classes, some grasps never settled, every task found grasps, found_total
+    recorded, config.toml readable with max_grasps unset (no cap)."""
+    _synthetic(folder, rng, n=120, unsettled=0.15)
+    _exact_rates(folder)
+
+
+def _case_capped(folder, rng):
+    _synthetic(folder, rng, n=40)
+    cfg = folder / "config.toml"
+    cfg.write_text(cfg.read_text().replace("max_iterations = 3",
+                                           "max_iterations = 3\nmax_grasps = 100"))
+    tm = pd.read_csv(folder / "timings.csv")
+    tm["found"] = [100, 40]  # uniform's task at the cap
+    tm.to_csv(folder / "timings.csv", index=False)
+
+
+def _case_cap_not_a_count(folder, rng):
+    """A config.toml someone edited: max_grasps is no count (unset is no cap, not this)."""
+    _synthetic(folder, rng, n=40)
+    cfg = folder / "config.toml"
+    cfg.write_text(cfg.read_text().replace("max_iterations = 3",
+                                           'max_iterations = 3\nmax_grasps = "many"'))
+
+
+def _case_one_class(folder, rng):
+    """Every grasp settled and held in every disturbance: no AUC exists."""
+    _synthetic(folder, rng, n=40, held_all=True)
+    _exact_rates(folder)
+
+
+def _case_lost_tasks(folder, rng):
+    """A task whose planner found nothing, a task that failed, a geometry mismatch."""
+    _synthetic(folder, rng, n=40)
+    tm = pd.read_csv(folder / "timings.csv")
+    extra = pd.DataFrame({"task_id": ["cone__uniform__mu0.5__r000",
+                                      "cone__random4sp__mu0.5__r000"],
+                          "object": "cone", "strategy": ["uniform", "random4sp"], "mu": 0.5,
+                          "repetition": 0, "status": ["ok", "failed"], "candidates": [10, 0],
+                          "found": [0, 0], "grasps": [0, np.nan], "plan_s": [0.1, 0.0],
+                          "decomposition_warnings": ["[]", "[]"]})
+    pd.concat([tm, extra]).to_csv(folder / "timings.csv", index=False)
+    pd.DataFrame({"task_id": ["cone__random4sp__mu0.5__r000"], "status": ["failed"],
+                  "error": ["SimulationError: unstable"]}).to_csv(
+        folder / "task_errors.csv", index=False)
+    tr = pd.read_csv(folder / "trials.csv")
+    first = tr["grasp_id"] == tr["grasp_id"].iloc[0]
+    tr.loc[first, ["settled", "held", "status"]] = [False, False, "geometry_mismatch"]
+    tr.to_csv(folder / "trials.csv", index=False)
+    g = pd.read_csv(folder / "grasps.csv")
+    g.loc[g["grasp_id"] == tr["grasp_id"].iloc[0], ["settled", "held_all"]] = [False, False]
+    g.to_csv(folder / "grasps.csv", index=False)
+
+
+# case -> (sentences it must say, sentences it must not say)
+CASES = {
+    _case_base: ({"metric", "metric_conditional", "hold", "eps", "speed", "speed_uncapped",
+                  "lost", "lost_all_found", "lost_failed_tasks", "lost_never_settled",
+                  "lost_geometry", "not_computed"},
+                 {"metric_none", "speed_capped", "speed_cap_unknown", "lost_empty_tasks",
+                  "lost_all_settled"}),
+    _case_capped: ({"speed", "speed_capped"}, {"speed_uncapped", "speed_cap_unknown"}),
+    _case_cap_not_a_count: ({"speed", "speed_cap_unknown"}, {"speed_capped", "speed_uncapped"}),
+    _case_one_class: ({"metric_none", "lost_all_settled"},
+                      {"metric", "metric_conditional", "lost_never_settled"}),
+    _case_lost_tasks: ({"lost_empty_tasks", "lost_failed_tasks", "lost_geometry"},
+                       {"lost_all_found"}),
+}
+
+
+@pytest.mark.parametrize("case", list(CASES), ids=lambda c: c.__name__[len("_case_"):])
+def test_each_case_says_its_sentences_and_no_other(case, tmp_path, rng):
+    case(tmp_path, rng)
+    text = _findings(tmp_path)
+    said, unsaid = CASES[case]
+    for kind in said:
+        assert SENTENCES[kind] in text, (kind, text)
+    for kind in unsaid:
+        assert SENTENCES[kind] not in text, (kind, text)
+    if case is _case_lost_tasks:
+        assert "failed tasks: none" not in text
+        assert "cone__random4sp__mu0.5__r000 (failed: SimulationError: unstable)" in text
+        assert "geometry_mismatch 1" in text
+    if case is _case_base:
+        assert "failed tasks: none" in text
+
+
+def test_every_sentence_kind_has_a_case_and_its_phrase_is_in_the_code():
+    covered = set().union(*(said for said, _ in CASES.values()))
+    assert covered == set(SENTENCES), set(SENTENCES) ^ covered
+    source = inspect.getsource(markdown_findings).split("SENTENCES = {", 1)[1].split("}", 1)[1]
+    for kind, phrase in SENTENCES.items():
+        probe = phrase.strip().rstrip(":").replace("`", "")
+        assert probe.split(" = ")[0] in source.replace("`", ""), kind
