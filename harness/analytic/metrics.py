@@ -50,6 +50,7 @@ from harness.analytic.soft_finger import DEFAULT_TORSION_M
 from harness.analytic.wrench import primitive_wrenches
 from harness.core import defaults, validate
 from harness.core.errors import ConfigError
+from harness.core.params import check, param
 
 DUPLICATE_TOL = 1e-9  # contacts closer than this * rho are the same contact
 RANK_TOL = 1e-9  # singular values below this * the largest one count as zero
@@ -150,29 +151,39 @@ DEFAULT_METRICS = registry.default_names()
 
 @dataclass(frozen=True)
 class ScoreConfig:
-    """Every scoring default (the only holder of them). Angles in degrees, lengths in m.
+    """Every scoring default (the only holder of them), each field declared once
+    (harness.core.params: default, unit, allowed values, help; the TOML's [metrics] keys,
+    `harness score`'s flags and docs/metrics.md's reference table read it).
 
     Robust sigmas (docs/metrics.md): contact position along the surface 5 mm and friction
     0.1 with K = 25 copies are Dex-Net's (Mahler et al. 2016, 2017); the normal tilt and the
     centre-of-mass offset are this harness's choices, stated there.
     """
 
-    mu: float = defaults.MU  # Coulomb friction (Borst 2003; harness.core.defaults)
-    cone_edges: int = defaults.CONE_EDGES  # linearised cone edges m (inscribed polygon)
-    metrics: tuple[str, ...] = DEFAULT_METRICS
-    robust_samples: int = 25  # K perturbed copies per grasp
-    sigma_contact_m: float = 0.005  # tangential contact displacement, per axis
-    sigma_normal_deg: float = 2.0  # normal tilt, per tangent axis
-    sigma_mu: float = 0.1  # friction coefficient
-    sigma_com_m: float = 0.002  # centre of mass, per axis
-    seed: int = 0  # robust-copy stream (with each grasp's key)
-    # l1_soft's torsional friction coefficient (m): a sweep sets the scene's (an oracle
-    # fact: the metric is told the simulated fingertip's coefficient; docs/metrics.md)
-    torsion_m: float = DEFAULT_TORSION_M
+    SECTION = "metrics"
+    mu: float = param(defaults.MU, "Coulomb friction of the metrics' cones", lo=0.0)
+    cone_edges: int = param(defaults.CONE_EDGES, "edges m of the linearised cones "
+                            "(inscribed polygons)", lo=3)
+    metrics: tuple[str, ...] = param(DEFAULT_METRICS, "the metrics to compute (l1: force "
+                                     "closure and eps_l1, always computed)",
+                                     allowed="names of the metric registry (docs/metrics.md)")
+    robust_samples: int = param(25, "robust: perturbed copies K per grasp", lo=1)
+    sigma_contact_m: float = param(0.005, "robust: contact shift along the surface, per "
+                                   "axis", unit="m", lo=0.0)
+    sigma_normal_deg: float = param(2.0, "robust: normal tilt, per tangent axis", unit="deg",
+                                    lo=0.0)
+    sigma_mu: float = param(0.1, "robust: friction coefficient sigma", lo=0.0)
+    sigma_com_m: float = param(0.002, "robust: centre-of-mass shift, per axis", unit="m",
+                               lo=0.0)
+    seed: int = param(0, "robust: seed of the perturbations (with each grasp's key)", lo=0,
+                      flag="--metric-seed")
+    # a sweep sets the scene's (an oracle fact: the metric is told the simulated
+    # fingertip's coefficient; docs/metrics.md)
+    torsion_m: float = param(DEFAULT_TORSION_M, "l1_soft: torsional friction coefficient",
+                             unit="m", lo=0.0, hi=0.1)
 
     def __post_init__(self) -> None:
-        validate.real(self, "mu", 0.0)
-        validate.integer(self, "cone_edges", 3)
+        check(self)
         names = (self.metrics,) if isinstance(self.metrics, str) else tuple(self.metrics)
         names = tuple(str(m).strip().lower() for m in names)
         known = registry.names()
@@ -182,11 +193,6 @@ class ScoreConfig:
                               f"{validate.suggest(bad[0], known)}allowed {list(known)}")
         # l1 first, then the rest in the registry's order with what they need
         object.__setattr__(self, "metrics", registry.with_needs(("l1",) + names))
-        validate.integer(self, "robust_samples", 1)
-        for name in ("sigma_contact_m", "sigma_normal_deg", "sigma_mu", "sigma_com_m"):
-            validate.real(self, name, 0.0)
-        validate.integer(self, "seed", 0)
-        validate.real(self, "torsion_m", 0.0, 0.1)  # m; the scene's torsion_m, e.g. 0.001
 
     def wants(self, metric: str) -> bool:
         return metric in self.metrics

@@ -41,12 +41,16 @@ class Param:
     choices: Sequence[str] | Callable[[], Sequence[str]] = ()  # a callable: a live registry
     flag: str = ""                  # the command-line flag ("" = --the-field-name)
     allowed: str = ""               # CUSTOM: the allowed values, as the docs say them
+    optional: bool = False          # None is allowed too (no limit, resolved when built)
 
     def allowed_values(self) -> tuple[str, ...]:
         return tuple(self.choices() if callable(self.choices) else self.choices)
 
     def range_text(self) -> str:
         """The allowed values as the docs and ``--help`` show them."""
+        return self._values_text() + (" or none" if self.optional else "")
+
+    def _values_text(self) -> str:
         if self.kind == FLAG:
             return "true / false"
         if self.kind == CHOICE:
@@ -55,7 +59,10 @@ class Param:
             lo = -math.inf if self.lo is None else self.lo
             hi = math.inf if self.hi is None else self.hi
             if self.kind == INTEGER:
-                return f"[{lo:g}, {hi:g}] integer" if self.hi is not None else f">= {lo:g}"
+                return (f"[{lo:g}, {hi:g}] integer" if self.hi is not None
+                        else f"integer >= {lo:g}")
+            if self.hi is None and self.lo is not None:  # (a real is finite: no "inf]")
+                return f"{'>' if self.lo_open else '>='} {lo:g}"
             return f"{'(' if self.lo_open else '['}{lo:g}, {hi:g}{')' if self.hi_open else ']'}"
         return self.allowed
 
@@ -63,10 +70,11 @@ class Param:
 def param(default, help: str, *, unit: str = "", lo: float | None = None,
           hi: float | None = None, lo_open: bool = False, hi_open: bool = False,
           choices: Sequence[str] | Callable[[], Sequence[str]] = (), kind: str = "",
-          flag: str = "", allowed: str = ""):
+          flag: str = "", allowed: str = "", optional: bool = False):
     """A declared dataclass field. The kind follows from what is given: ``choices`` a
     CHOICE, a bool default a FLAG, an int default with a range an INTEGER, a float one a
-    REAL; anything else is CUSTOM (its class checks it)."""
+    REAL; anything else is CUSTOM (its class checks it). ``optional``: None is allowed
+    too (a field whose default is None names its ``kind``)."""
     if not kind:
         if choices:
             kind = CHOICE
@@ -77,7 +85,8 @@ def param(default, help: str, *, unit: str = "", lo: float | None = None,
         else:
             kind = CUSTOM
     p = Param(help=help, unit=unit, kind=kind, lo=lo, hi=hi, lo_open=lo_open,
-              hi_open=hi_open, choices=choices, flag=flag, allowed=allowed)
+              hi_open=hi_open, choices=choices, flag=flag, allowed=allowed,
+              optional=optional)
     return dataclasses.field(default=default, metadata={"param": p})
 
 
@@ -87,28 +96,36 @@ def declared(cls) -> list[tuple[dataclasses.Field, Param]]:
             if "param" in f.metadata]
 
 
-def check(obj) -> None:
+def check(obj, error: type[Exception] = ConfigError) -> None:
     """Validate (and coerce: 1 -> 1.0, numpy bool -> bool) every declared field of
-    ``obj`` that has a range or a set of values."""
+    ``obj`` that has a range or a set of values, raising ``error`` (a stage's own
+    ConfigError subclass, e.g. PlanConfigError)."""
     for f, p in declared(type(obj)):
+        if p.optional and getattr(obj, f.name) is None:
+            continue
         if p.kind == REAL:
             validate.real(obj, f.name, -math.inf if p.lo is None else p.lo,
                           math.inf if p.hi is None else p.hi,
-                          lo_open=p.lo_open, hi_open=p.hi_open)
+                          lo_open=p.lo_open, hi_open=p.hi_open, optional=p.optional,
+                          error=error)
         elif p.kind == INTEGER:
             validate.integer(obj, f.name, None if p.lo is None else int(p.lo),
-                             None if p.hi is None else int(p.hi))
+                             None if p.hi is None else int(p.hi), optional=p.optional,
+                             error=error)
         elif p.kind == FLAG:
             value = getattr(obj, f.name)
             if not isinstance(value, (bool, np.bool_)):
-                raise ConfigError(f"{f.name} = {value!r} must be true or false")
+                raise error(f"{f.name} = {value!r} must be true or false")
             object.__setattr__(obj, f.name, bool(value))
         elif p.kind == CHOICE:
-            validate.choice(obj, f.name, p.allowed_values())
+            validate.choice(obj, f.name, p.allowed_values(), error=error)
 
 
 def default_text(value) -> str:
-    """A default as the docs and ``--help`` write it (a tuple: its values, spaced)."""
+    """A default as the docs and ``--help`` write it (a tuple: its values, spaced; None:
+    none, as the allowed values say it)."""
+    if value is None:
+        return "none"
     if isinstance(value, tuple):
         return " ".join(map(str, value)) if value else "(none)"
     if isinstance(value, bool):

@@ -10,11 +10,11 @@ default here is Borst's ``mu = 0.5``, the harness-wide default (``harness plan
 """
 
 import dataclasses
-import math
 from dataclasses import dataclass
 
 from harness.core import defaults, validate
 from harness.core.errors import ConfigError, PlannerError
+from harness.core.params import INTEGER, check, declared, param
 from harness.planners.strategies import CONCURRENT_STRATEGIES, REGISTRY
 
 GRASP_SELECTIONS = ("spread", "first")
@@ -50,130 +50,115 @@ class PlanConfigError(ConfigError, PlannerError):
     stage config raises, and a PlannerError, as the planners always raised)."""
 
 
+def _strategies() -> tuple[str, ...]:
+    return tuple(REGISTRY)  # the live registry (a planner added at run time counts)
+
+
+def _sample_methods() -> tuple[str, ...]:
+    from harness.geometry.sampling import SAMPLE_METHODS
+    return SAMPLE_METHODS
+
+
 @dataclass(frozen=True)
 class PlanConfig:
-    """Settings of one planner run (units in the names; validated when built).
+    """Settings of one planner run, validated when built. Each field is declared once
+    (harness.core.params: default, unit, allowed values, one line of help); the TOML's
+    [planner] keys, `harness plan`'s flags and docs/planners.md's reference table read the
+    declaration, and docs/planners.md gives the reasons. Beyond the one-liners:
 
-    strategy:       "uniform" | "near_cm" | "medial_point" (Watcharawisetkul's concurrent planner),
-                    "random4sp" (Borst 2003) or "random" (unfiltered control).
-    mu:             Coulomb friction coefficient, > 0 (half-angle atan(mu) < 90 deg).
-    cone_edges:     m of the metrics' inscribed polygonal cone every grasp must satisfy.
-    samples:        surface samples the caller draws (ObjectModel.surface_samples).
-    sample_method:  "even" (farthest-point, the default), "facets" (Watcharawisetkul's facet
-                    centres of a decimated mesh) or "random" (area-weighted).
-    surface:        "collision" (sample the boundary of the union of the CoACD parts, the
-                    geometry the simulation touches: on scans CoACD inflates 1-3 mm and
-                    bridges concavities, and mesh contacts become geometry mismatches;
-                    docs/planners.md) or "mesh" (sample the object's mesh). None (the
-                    default) resolves when built: "collision", or "mesh" when
-                    sample_method is "facets" (a union of hulls has no facets to
-                    decimate); the built config always holds "mesh" or "collision".
-                    "collision" with "facets" given explicitly is refused. Mass
-                    properties (centre of mass, rho) stay the mesh's.
-    time_limit_s:   wall-clock budget, s; with max_iterations it is only a safety cap
-                    (stats "stopped_by" = "time_limit" records that it fired). None = no
-                    wall-clock limit (needs max_iterations: the budget is then
-                    deterministic alone; a sweep's default).
-    max_iterations: deterministic budget: concurrent points / random candidates; None =
-                    time limit only (Watcharawisetkul's protocol, not repeatable).
-    max_grasps:     return at most this many grasps; None = all found.
-    grasp_selection: "spread": concurrent planners return a uniform random subset of all
-                    grasps found within the budget (reservoir sampling, so a small
-                    max_grasps covers many concurrent points); "first": the first N in
-                    generation order, stopping as soon as N are found. Random4SP's
+    surface:        None resolves when built: "collision", or "mesh" when sample_method is
+                    "facets" (a union of hulls has no facets to decimate); the built config
+                    holds "mesh" or "collision", and "collision" with "facets" given
+                    explicitly is refused. Mass properties (centre of mass, rho) stay the
+                    mesh's. "collision" samples what the simulation touches: on scans CoACD
+                    inflates 1-3 mm and bridges concavities, and mesh contacts become
+                    geometry mismatches.
+    time_limit_s:   with max_iterations only a safety cap (stats "stopped_by" =
+                    "time_limit" records that it fired); None needs max_iterations (the
+                    budget is then deterministic alone; a sweep's default).
+    max_iterations: None = the time limit alone (Watcharawisetkul's protocol, not
+                    repeatable).
+    grasp_selection: "spread" is reservoir sampling (a small max_grasps covers many
+                    concurrent points); "first" stops as soon as N are found. Random4SP's
                     candidates are i.i.d., so its first N already are a uniform sample.
-    prefilter:      Borst's pre-filter (random4sp).
-    max_members:    cap on cone members per concurrent point (a random subset); None = no
-                    cap (Watcharawisetkul enumerates every member).
-    grasps_per_point: keep a uniform random K of each concurrent point's grasps; None = all.
-    enumerate_limit: a point with more member 4-subsets is sampled (this many uniform
-                    draws) instead of enumerated; see ENUMERATE_LIMIT.
-    medial_retries: medial_point: a medial centre that yields no grasp is replaced by
-                    another one up to this many times per iteration (not counted as
-                    iterations; stats "centres_tried" / "centres_used").
-    angle_margin:   relative shrink of the effective friction coefficient (strictness).
-    span_margin:    minimum normalised positive-span weight of a 4-subset.
-    test_batch:     random4sp: candidates per full force-closure test call.
+    medial_retries: replacements are not counted as iterations (stats "centres_tried" /
+                    "centres_used").
     """
 
-    strategy: str = "uniform"
-    mu: float = defaults.MU
-    cone_edges: int = defaults.CONE_EDGES
-    samples: int = 800
-    sample_method: str = "even"
-    surface: str | None = None
-    time_limit_s: float | None = 0.5
-    max_iterations: int | None = None
-    max_grasps: int | None = None
-    grasp_selection: str = "spread"
-    prefilter: bool = True
-    max_members: int | None = None
-    grasps_per_point: int | None = None
-    enumerate_limit: int = ENUMERATE_LIMIT
-    medial_retries: int = 8
-    angle_margin: float = 0.01
-    span_margin: float = 1e-3
-    test_batch: int = 64
+    SECTION = "planner"
+    strategy: str = param("uniform", "concurrent points (uniform, near_cm, medial_point), "
+                          "Borst's random4sp, or the unfiltered random control",
+                          choices=_strategies)
+    mu: float = param(defaults.MU, "Coulomb friction coefficient (0.176: a 10 deg "
+                      "half-angle; frictionless grasps cannot be force closure in 3D)",
+                      lo=0.0, lo_open=True)
+    cone_edges: int = param(defaults.CONE_EDGES, "edges m of the metrics' inscribed "
+                            "polygonal cone every grasp must satisfy", lo=3)
+    samples: int = param(800, "surface samples drawn", lo=4)
+    sample_method: str = param("even", "even (farthest-point), facets (Watcharawisetkul's "
+                               "facet centres) or random (area-weighted)",
+                               choices=_sample_methods)
+    surface: str | None = param(None, "sample the collision surface (the CoACD parts' "
+                                "union, what the simulation touches) or the mesh; none: "
+                                "collision, or mesh with sample_method facets",
+                                choices=SURFACES, optional=True)
+    time_limit_s: float | None = param(0.5, "wall-clock budget, a safety cap with "
+                                       "max_iterations; none: no clock (needs "
+                                       "max_iterations)", unit="s", lo=0.0, lo_open=True,
+                                       optional=True)
+    max_iterations: int | None = param(None, "deterministic budget: concurrent points / "
+                                       "random candidates; none: the time limit alone",
+                                       kind=INTEGER, lo=1, optional=True)
+    max_grasps: int | None = param(None, "return at most this many grasps; none: all found",
+                                   kind=INTEGER, lo=1, optional=True)
+    grasp_selection: str = param("spread", "with max_grasps: a uniform random N of all "
+                                 "grasps found (spread) or the first N (first)",
+                                 choices=GRASP_SELECTIONS)
+    prefilter: bool = param(True, "random4sp: Borst's pre-filter")
+    max_members: int | None = param(None, "concurrent: cap on cone members per point (a "
+                                    "random subset); none: no cap (Watcharawisetkul)",
+                                    kind=INTEGER, lo=4, optional=True)
+    grasps_per_point: int | None = param(None, "concurrent: keep a uniform random K of "
+                                         "each point's grasps; none: all", kind=INTEGER,
+                                         lo=1, optional=True)
+    enumerate_limit: int = param(ENUMERATE_LIMIT, "concurrent: a point with more member "
+                                 "4-subsets is sampled (this many draws), not enumerated",
+                                 lo=1)
+    medial_retries: int = param(8, "medial_point: replacements per iteration for a centre "
+                                "that yields no grasp", lo=0)
+    angle_margin: float = param(0.01, "relative shrink of the effective friction "
+                                "coefficient (strictness)", lo=0.0, hi=1.0, hi_open=True)
+    span_margin: float = param(1e-3, "minimum normalised positive-span weight of a "
+                               "4-subset", lo=0.0, hi=0.25, hi_open=True)
+    test_batch: int = param(64, "random4sp: candidates per full force-closure test call",
+                            lo=1)
 
     def __post_init__(self) -> None:
-        from harness.geometry.sampling import SAMPLE_METHODS
-        valid = tuple(REGISTRY)  # the live registry (a planner added at run time counts)
-        if self.strategy not in valid:
-            raise PlanConfigError(f"strategy = {self.strategy!r} is unknown; "
-                                  f"{validate.suggest(str(self.strategy), valid)}valid: "
-                                  f"{', '.join(valid)}")
-        if self.sample_method not in SAMPLE_METHODS:
-            raise PlanConfigError(f"sample_method = {self.sample_method!r} is unknown; "
-                                  f"{validate.suggest(str(self.sample_method), SAMPLE_METHODS)}"
-                                  f"valid: {', '.join(SAMPLE_METHODS)}")
+        # The names first, with the planner's messages ("valid: ..."; check()'s CHOICE
+        # test then passes), then every declared range.
+        for name in ("strategy", "sample_method", "surface", "grasp_selection"):
+            self._known(name)
+        check(self, error=PlanConfigError)
         # Not a field (so neither in TOML nor in eq): whether surface was left to resolve,
         # so that replace(sample_method=...) resolves it again.
         object.__setattr__(self, "_surface_auto", self.surface is None)
         if self.surface is None:
             object.__setattr__(self, "surface", "mesh" if self.sample_method == "facets"
                                else DEFAULT_SURFACE)
-        if self.surface not in SURFACES:
-            raise PlanConfigError(f"surface = {self.surface!r} is unknown; "
-                                  f"{validate.suggest(str(self.surface), SURFACES)}valid: "
-                                  f"{', '.join(SURFACES)}")
         if self.surface == "collision" and self.sample_method == "facets":
             raise PlanConfigError("sample_method = 'facets' is not available with surface = "
                                   "'collision' (the parts' union has no facets to decimate); "
                                   "use surface = 'mesh' (the default with facets) or "
                                   "sample_method 'even' or 'random'")
-        if self.grasp_selection not in GRASP_SELECTIONS:
-            raise PlanConfigError(f"grasp_selection = {self.grasp_selection!r} is unknown; "
-                                  f"valid: {', '.join(GRASP_SELECTIONS)}")
-        mu = self.mu
-        if not (isinstance(mu, (int, float)) and math.isfinite(mu) and mu > 0):
-            raise PlanConfigError(f"mu = {mu} is out of range; allowed (0, inf), finite "
-                                  "(frictionless four-finger grasps cannot be force closure "
-                                  "in 3D; mu = 0.176 is a 10 deg half-angle, 0.5 Borst's)")
-        if self.time_limit_s is not None and not (
-                isinstance(self.time_limit_s, (int, float)) and not isinstance(
-                    self.time_limit_s, bool) and math.isfinite(self.time_limit_s)
-                and self.time_limit_s > 0):
-            raise PlanConfigError(f"time_limit_s = {self.time_limit_s} is out of range; "
-                                  "allowed (0, inf) seconds (Watcharawisetkul: 0.5)")
-        self._int("cone_edges", 3)
-        self._int("samples", 4)
-        self._int("enumerate_limit", 1)
-        self._int("medial_retries", 0)
-        self._int("test_batch", 1)
-        for name, lo in (("max_iterations", 1), ("max_grasps", 1), ("max_members", 4),
-                         ("grasps_per_point", 1)):
-            self._int(name, lo, optional=True)
-        if not isinstance(self.prefilter, bool):
-            raise PlanConfigError(f"prefilter = {self.prefilter!r} must be true or false")
-        if not (isinstance(self.angle_margin, (int, float)) and 0 <= self.angle_margin < 1):
-            raise PlanConfigError(f"angle_margin = {self.angle_margin} is out of range; "
-                                  "allowed [0, 1)")
-        if not (isinstance(self.span_margin, (int, float)) and 0 <= self.span_margin < 0.25):
-            raise PlanConfigError(f"span_margin = {self.span_margin} is out of range; "
-                                  "allowed [0, 0.25)")
 
-    def _int(self, name: str, lo: int, optional: bool = False) -> None:
-        validate.integer(self, name, lo, optional=optional, error=PlanConfigError)
+    def _known(self, name: str) -> None:
+        """A name field's value is one of its declaration's (None where it may be)."""
+        p = next(p for f, p in declared(PlanConfig) if f.name == name)
+        value, valid = getattr(self, name), p.allowed_values()
+        if value not in valid and not (value is None and p.optional):
+            raise PlanConfigError(f"{name} = {value!r} is unknown; "
+                                  f"{validate.suggest(str(value), valid)}valid: "
+                                  f"{', '.join(valid)}")
 
     @property
     def concurrent(self) -> bool:

@@ -12,13 +12,15 @@ import pkgutil
 import pytest
 
 import harness
+from harness.analytic.metrics import ScoreConfig
 from harness.core.errors import ConfigError
 from harness.core.params import CHOICE, FLAG, INTEGER, REAL, declared
+from harness.planners import PlanConfig, PlanConfigError
 from harness.sim.hand import HandConfig
 from harness.sim.protocol import PARTS, ShakeConfig
 from harness.sim.scene import SceneConfig
 
-DECLARED = [SceneConfig, HandConfig] + [cls for _, cls in PARTS]
+DECLARED = [SceneConfig, HandConfig] + [cls for _, cls in PARTS] + [PlanConfig, ScoreConfig]
 
 
 def _build(cls, **kw):
@@ -61,6 +63,25 @@ def test_flags_and_choices_are_enforced():
         ShakeConfig.of(controller="orcale")
     kinds = {p.kind for cls in DECLARED for _, p in declared(cls)}
     assert {REAL, INTEGER, FLAG, CHOICE} <= kinds
+
+
+def test_an_optional_field_takes_none_and_a_stage_raises_its_own_error():
+    """time_limit_s, max_iterations, max_grasps, max_members, grasps_per_point and
+    surface may be None (the declaration says so, and the docs' "or none"); the planner's
+    range errors are PlanConfigError, as before."""
+    optional = {f.name for f, p in declared(PlanConfig) if p.optional}
+    assert optional == {"surface", "time_limit_s", "max_iterations", "max_grasps",
+                        "max_members", "grasps_per_point"}
+    assert PlanConfig(time_limit_s=None, max_iterations=3).time_limit_s is None
+    for f, p in declared(PlanConfig):
+        assert p.range_text().endswith(" or none") == p.optional, f.name
+    with pytest.raises(PlanConfigError, match=r"^max_members = 3 .* >= 4 or None"):
+        PlanConfig(max_members=3)
+    with pytest.raises(PlanConfigError, match="^prefilter = 1 must be true or false"):
+        PlanConfig(prefilter=1)
+    with pytest.raises(PlanConfigError, match="^angle_margin = 1 is out of range"):
+        PlanConfig(angle_margin=1)
+    assert PlanConfig(mu=1, time_limit_s=2).mu == 1.0  # coerced, as every real field
 
 
 def test_the_protocol_rebuilds_from_its_flat_keys():
