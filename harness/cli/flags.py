@@ -3,9 +3,11 @@
 A command that runs a stage calls ``add_flags`` with the stage's configs; each declared
 field becomes one flag named after its TOML key (or the declaration's ``flag``), typed by
 its annotation (a bool is ``--x / --no-x``, a tuple takes its values after the flag, a
-field with choices lists them), its help the declaration's with the unit, the default and
-the TOML key. ``given(args, owners)`` reads back the flags that were set, per owner, for
-the configs' own constructors (which validate them); nothing here holds a default.
+field with choices lists them, ``X | None`` is an X), its help the declaration's with the
+unit, the default and the TOML key. A command whose default differs from the config's
+(`harness plan`'s budget) names its own in ``defaults``, the text ``--help`` shows.
+``given(args, owners)`` reads back the flags that were set, per owner, for the configs'
+own constructors (which validate them); nothing here holds a default.
 """
 
 from __future__ import annotations
@@ -17,23 +19,30 @@ def flag_of(field) -> str:
     return p.flag or f"--{field.name.replace('_', '-')}"
 
 
-def add_flags(parser, owners, skip=frozenset()) -> None:
+def add_flags(parser, owners, skip=frozenset(), defaults=None) -> None:
     """One flag per declared field of each ``(owner, config class)`` (dest
-    ``owner__field``), except the fields named in ``skip``."""
+    ``owner__field``), except the fields named in ``skip``; ``defaults``: {field: the
+    default ``--help`` names} where the command's differs from the config's."""
     import argparse
+    import types
     import typing
 
     from harness.core.params import CHOICE, declared, default_text
+    defaults = defaults or {}
     for owner, cls in owners:
         hints = typing.get_type_hints(cls)
         section = getattr(cls, "SECTION", "")
         for f, p in declared(cls):
             if f.name in skip:
                 continue
-            hint, args = hints[f.name], typing.get_args(hints[f.name])
+            hint = hints[f.name]
+            if typing.get_origin(hint) in (typing.Union, types.UnionType):  # X | None
+                hint = next(a for a in typing.get_args(hint) if a is not type(None))
+            args = typing.get_args(hint)
             unit = f"{p.unit}; " if p.unit else ""
+            default = defaults.get(f.name, default_text(f.default))
             kw: dict = {"dest": f"{owner}__{f.name}", "default": None,
-                        "help": f"{p.help} ({unit}default {default_text(f.default)}; "
+                        "help": f"{p.help} ({unit}default {default}; "
                                 f"[{section}] {f.name})"}
             if hint is bool:
                 kw["action"] = argparse.BooleanOptionalAction
