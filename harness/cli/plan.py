@@ -1,7 +1,9 @@
 """`harness plan`: plan four-contact grasps on an object and write the grasp CSV.
 
-Every planner flag defaults to None and is filled from :mod:`harness.planners.config`
-(the one holder of planner defaults; ``--help`` prints them): PlanConfig's fields, except
+Every planner flag is generated from PlanConfig's declarations (harness.cli.flags: its
+name, type, choices and help) and defaults to None, filled from
+:mod:`harness.planners.config` (the one holder of planner defaults; ``--help`` prints
+them): PlanConfig's fields, except
 the budget, which is the CLI's (``CLI_*``: a deterministic number of concurrent points or
 candidates, at most CLI_MAX_GRASPS grasps spread over the points, the time limit only a
 safety cap; ``--time-limit`` alone gives the time budget of Watcharawisetkul's Quickgrasp
@@ -20,15 +22,6 @@ HELP = "plan grasps (concurrent planner or Random4SP) -> CSV"
 # module runs the package (numpy, the planners), and every command imports this module for
 # HELP (harness.cli.app). STRATEGY_CHOICES (the registry's, harness.planners.strategies.ALL)
 # resolves on first use, through __getattr__ below.
-SAMPLE_METHOD_CHOICES = ("even", "facets", "random")
-SURFACE_CHOICES = ("mesh", "collision")
-# CLI flag -> PlanConfig field (None on the command line = the dataclass default).
-_FIELDS = {"strategy": "strategy", "mu": "mu", "time_limit": "time_limit_s",
-           "max_grasps": "max_grasps", "max_iterations": "max_iterations",
-           "samples": "samples", "sample_method": "sample_method", "surface": "surface",
-           "cone_edges": "cone_edges", "max_members": "max_members",
-           "grasps_per_point": "grasps_per_point", "grasp_selection": "grasp_selection",
-           "enumerate_limit": "enumerate_limit", "medial_retries": "medial_retries"}
 
 
 def __getattr__(name: str):
@@ -38,32 +31,40 @@ def __getattr__(name: str):
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
-def _config_module():
-    """harness.planners.config, loaded without importing numpy (fast --help): it imports
-    only the standard library and harness.core."""
-    import importlib.util
-    import sys
-    if "harness.planners.config" in sys.modules:
-        return sys.modules["harness.planners.config"]
-    spec = importlib.util.find_spec("harness.planners.config")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+def owners():
+    """(owner, config class) of the flags: every declared PlanConfig field is a flag named
+    after its [planner] key (or its declaration's flag: --time-limit), so every key a
+    sweep's [planner] section takes has its flag here
+    (tests/cli/test_plan_score_flags.py checks both ways)."""
+    from harness.planners.config import PlanConfig
+    return (("plan", PlanConfig),)
 
 
-def _defaults() -> dict:
-    """PlanConfig's dataclass defaults and the CLI's budget defaults (CLI_*)."""
-    import dataclasses
-    mod = _config_module()
-    d = {f.name: f.default for f in dataclasses.fields(mod.PlanConfig)}
-    d.update({k: getattr(mod, k) for k in dir(mod) if k.startswith("CLI_")})
-    d["DEFAULT_SURFACE"] = mod.DEFAULT_SURFACE
-    return d
+def cli_defaults() -> dict[str, str]:
+    """The defaults `harness plan` applies where PlanConfig's differ (the budget, CLI_* of
+    harness.planners.config; the surface None resolves to), as --help names them."""
+    from harness.planners import config as pc
+    per_point = -(-pc.CLI_MAX_GRASPS // pc.CLI_MAX_ITERATIONS)
+    return {
+        "time_limit_s": f"{pc.CLI_TIME_LIMIT_S:g}, a safety cap on the iteration budget; "
+                        "given without --max-iterations it is the budget itself, "
+                        "Quickgrasp's protocol, not repeatable; if it stops a run early, "
+                        "stderr says so",
+        "max_iterations": f"{pc.CLI_MAX_ITERATIONS} points / {pc.CLI_RANDOM_ITERATIONS} "
+                          "candidates, or none when only --time-limit is given; 0 = none: "
+                          "the time limit alone",
+        "max_grasps": f"{pc.CLI_MAX_GRASPS}; 0 = all",
+        "grasps_per_point": f"{per_point} = the default --max-grasps / --max-iterations, so "
+                            "the grasps spread over the points; all (as in a sweep) when "
+                            "--max-iterations, --max-grasps or --time-limit is given; "
+                            "0 = all",
+        "surface": f"{pc.DEFAULT_SURFACE}; mesh with --sample-method facets",
+    }
 
 
 def register(sub) -> None:
-    from harness.planners.strategies import ALL as STRATEGY_CHOICES
-    d = _defaults()
+    from harness.cli.flags import add_flags
+    from harness.core.params import declared
     p = sub.add_parser("plan", help=HELP,
                        description="Plan four-fingertip grasps on an object's surface samples "
                                    "and write them as a grasp CSV (docs/formats.md). "
@@ -75,69 +76,21 @@ def register(sub) -> None:
                    help="built-in object name (see `harness objects`) or a mesh file")
     p.add_argument("--scale", type=float, default=1.0,
                    help="mesh scale factor (0.001 for a mesh in millimetres)")
-    p.add_argument("--strategy", default=None, choices=STRATEGY_CHOICES,
-                   help="concurrent-point strategy, random4sp, or random (the unfiltered "
-                        f"control) (default {d['strategy']})")
-    fr = p.add_mutually_exclusive_group()
-    fr.add_argument("--mu", type=float, default=None,
-                    help=f"Coulomb friction coefficient (default {d['mu']})")
-    fr.add_argument("--half-angle", type=float, default=None, metavar="DEG",
-                    help="friction-cone half-angle in degrees, instead of --mu (Quickgrasp's "
-                         "experiments: --half-angle 10)")
-    p.add_argument("--time-limit", type=float, default=None, metavar="S",
-                   help="wall-clock cap in seconds (default "
-                        f"{d['CLI_TIME_LIMIT_S']:g}, a safety cap on the iteration budget; "
-                        "given without --max-iterations it is the budget itself, Quickgrasp's "
-                        "protocol, not repeatable); if it stops a run early, stderr says so")
-    p.add_argument("--max-grasps", type=int, default=None, metavar="N",
-                   help=f"return at most N grasps (default {d['CLI_MAX_GRASPS']}; 0 = all); "
-                        "see --grasp-selection and --grasps-per-point")
-    p.add_argument("--grasp-selection", default=None, choices=("spread", "first"),
-                   help="with --max-grasps: 'spread' = a uniform random N of all grasps the "
-                        "budget finds (over many concurrent points), 'first' = the first N, "
-                        f"stopping early (default {d['grasp_selection']})")
-    p.add_argument("--max-iterations", type=int, default=None, metavar="N",
-                   help="deterministic budget: concurrent points / random candidates "
-                        f"(default {d['CLI_MAX_ITERATIONS']} points / "
-                        f"{d['CLI_RANDOM_ITERATIONS']} candidates, or none when only "
-                        "--time-limit is given; 0 = none: the time limit alone)")
-    p.add_argument("--samples", type=int, default=None,
-                   help=f"surface samples (default {d['samples']})")
-    p.add_argument("--sample-method", default=None, choices=SAMPLE_METHOD_CHOICES,
-                   help="even (farthest-point spread), facets (Quickgrasp's facet centres) or "
-                        f"random (area-weighted) (default {d['sample_method']})")
-    p.add_argument("--surface", default=None, choices=SURFACE_CHOICES,
-                   help="sample the object's mesh, or the collision surface (the boundary "
-                        "of the union of its CoACD parts, what the simulation touches; "
-                        "default CoACD parameters, cached / shipped) (default "
-                        f"{d['DEFAULT_SURFACE']}; mesh with --sample-method facets)")
     p.add_argument("--seed", type=int, default=0,
                    help="random seed; with the object, strategy and mu it seeds the task "
                         "as a sweep would (sampler and planner get independent streams; "
                         "default 0)")
-    p.add_argument("--cone-edges", type=int, default=None,
-                   help="friction-cone edges of the linearisation grasps must satisfy "
-                        f"(default {d['cone_edges']})")
-    p.add_argument("--no-prefilter", action="store_true",
-                   help="random4sp: skip Borst's pre-filter")
-    p.add_argument("--max-members", type=int, default=None,
-                   help=f"concurrent: cap on cone members per point (default "
-                        f"{d['max_members']}: no cap)")
-    p.add_argument("--grasps-per-point", type=int, default=None, metavar="K",
-                   help="concurrent: keep a random K of each point's grasps, drawn until K "
-                        "are found (default "
-                        f"{-(-d['CLI_MAX_GRASPS'] // d['CLI_MAX_ITERATIONS'])} = the default "
-                        "--max-grasps / --max-iterations, so the grasps spread over the "
-                        "points; all (as in a sweep) when --max-iterations, --max-grasps or "
-                        "--time-limit is given; 0 = all)")
-    p.add_argument("--enumerate-limit", type=int, default=None, metavar="N",
-                   help="concurrent: a point with more member 4-subsets is sampled (N "
-                        f"uniform draws) instead of enumerated (default {d['enumerate_limit']})")
-    p.add_argument("--medial-retries", type=int, default=None, metavar="N",
-                   help="medial_point: replacements for a centre that yields nothing "
-                        f"(default {d['medial_retries']})")
     p.add_argument("--out", default=None, metavar="CSV|-",
                    help="required: write the grasps here ('-' = CSV on stdout)")
+    every = p.add_argument_group("the planner (the sweep's [planner] keys of the same names; "
+                                 "reasons: docs/planners.md)")
+    friction = every.add_mutually_exclusive_group()
+    keys = {f.name for _, cls in owners() for f, _ in declared(cls)}
+    add_flags(friction, owners(), skip=keys - {"mu"})  # --mu or --half-angle
+    friction.add_argument("--half-angle", type=float, default=None, metavar="DEG",
+                          help="friction-cone half-angle in degrees, instead of --mu "
+                               "(Quickgrasp's experiments: --half-angle 10)")
+    add_flags(every, owners(), skip={"mu"}, defaults=cli_defaults())
     p.set_defaults(handler=run)
 
 
@@ -152,18 +105,16 @@ def plan_config(args):
     budget flag at all max_grasps / max_iterations grasps per concurrent point."""
     import math
 
+    from harness.cli.flags import given
     from harness.planners import PlanConfig
     from harness.planners import config as pc
     from harness.planners.planner import half_angle_check
-    values = {field: getattr(args, flag) for flag, field in _FIELDS.items()
-              if getattr(args, flag) is not None}
+    values = given(args, owners())["plan"]
     for field in _ZERO_IS_NONE:
         if values.get(field) == 0:
             values[field] = None
     if args.half_angle is not None:
         values["mu"] = half_angle_check(args.half_angle)
-    if args.no_prefilter:
-        values["prefilter"] = False
     strategy = values.get("strategy", pc.PlanConfig.strategy)
     concurrent = strategy in pc.CONCURRENT_STRATEGIES
     budget_given = any(f in values for f in ("max_iterations", "max_grasps", "time_limit_s"))

@@ -4,25 +4,23 @@ from __future__ import annotations
 
 import dataclasses
 
-# flag -> ScoreConfig field; defaults are read from the dataclass so --help shows them
-_FLAGS = (("--mu", "mu", float, "Coulomb friction"),
-          ("--cone-edges", "cone_edges", int, "linearised cone edges m"),
-          ("--robust-samples", "robust_samples", int, "perturbed copies K per grasp"),
-          ("--sigma-contact-m", "sigma_contact_m", float, "robust: contact shift σ (m)"),
-          ("--sigma-normal-deg", "sigma_normal_deg", float, "robust: normal tilt σ (deg)"),
-          ("--sigma-mu", "sigma_mu", float, "robust: friction σ"),
-          ("--sigma-com-m", "sigma_com_m", float, "robust: centre-of-mass σ (m)"),
-          ("--torsion-m", "torsion_m", float, "l1_soft: torsional friction coefficient (m)"),
-          ("--metric-seed", "seed", int, "robust: seed of the perturbations; a CSV with seed "
-           "and seed_key columns uses its task's scoring stream instead"))
-
-
 HELP = "score grasps: force closure, eps_l1, eps_linf, exact, robust, volume"
+
+
+def owners():
+    """(owner, config class) of the flags: every declared ScoreConfig field is a flag
+    named after its [metrics] key (or its declaration's flag: --metric-seed), but
+    metrics, whose flag takes a comma-separated list (tests/cli/test_plan_score_flags.py
+    checks both ways)."""
+    from harness.analytic.metrics import ScoreConfig
+    return (("score", ScoreConfig),)
 
 
 def register(sub) -> None:
     from harness.analytic.metrics import METRICS, ScoreConfig
-    d = ScoreConfig()
+    from harness.cli.flags import add_flags
+    from harness.core.params import declared, default_text
+    metrics = next(p for f, p in declared(ScoreConfig) if f.name == "metrics")
     p = sub.add_parser("score", help=HELP,
                        description="Score four-contact grasps read from a CSV (--grasps) or "
                                    "drawn uniformly from the object's surface samples "
@@ -36,25 +34,29 @@ def register(sub) -> None:
                      help="score N uniformly random four-sample grasps")
     p.add_argument("--seed", type=int, default=0, help="seed for --random (default 0)")
     p.add_argument("--out", required=True, help="output CSV")
-    p.add_argument("--metrics", default=None,
-                   help=f"comma-separated subset of {','.join(METRICS)} "
-                        f"(default {','.join(d.metrics)}; l1 is always computed)")
-    for flag, name, typ, text in _FLAGS:
-        p.add_argument(flag, type=typ, default=None, dest="cfg_" + name,
-                       help=f"{text} (default {getattr(d, name)})")
     p.add_argument("--samples", type=int, default=800,
                    help="surface samples for --random (default 800 facets)")
     p.add_argument("--scale", type=float, default=1.0, help="mesh scale (0.001 for mm)")
+    every = p.add_argument_group("the scoring (the sweep's [metrics] keys of the same names; "
+                                 "docs/metrics.md)")
+    every.add_argument("--metrics", default=None, dest="score__metrics", metavar="M,M,...",
+                       help=f"{metrics.help}: a comma-separated subset of "
+                            f"{','.join(METRICS)} (default "
+                            f"{default_text(ScoreConfig.metrics).replace(' ', ',')}; "
+                            "[metrics] metrics)")
+    add_flags(every, owners(), skip={"metrics"},
+              defaults={"seed": "0; a CSV with seed and seed_key columns uses its task's "
+                                "scoring stream instead"})
     p.set_defaults(handler=run)
 
 
 def score_config(args):
     """The ScoreConfig the flags ask for (unset flags keep the dataclass defaults)."""
     from harness.analytic.metrics import ScoreConfig
-    over = {name: getattr(args, "cfg_" + name) for _, name, _, _ in _FLAGS
-            if getattr(args, "cfg_" + name, None) is not None}
-    if getattr(args, "metrics", None):
-        over["metrics"] = tuple(m for m in args.metrics.split(",") if m.strip())
+    from harness.cli.flags import given
+    over = given(args, owners(), skip={"metrics"})["score"]
+    if getattr(args, "score__metrics", None):
+        over["metrics"] = tuple(m for m in args.score__metrics.split(",") if m.strip())
     return dataclasses.replace(ScoreConfig(), **over)
 
 
@@ -74,7 +76,7 @@ def run(args) -> int:
     obj = load_object(args.object, scale=args.scale)
     if args.grasps:
         frame, grasps, streams = pipeline.load_grasp_table(args.grasps, obj)
-        if streams is not None and args.cfg_seed is None:
+        if streams is not None and args.score__seed is None:
             # the scoring stream of the task that planned these grasps (as in a sweep)
             cfg = dataclasses.replace(cfg, seed=pipeline.stream_seed(streams["score"]))
     else:

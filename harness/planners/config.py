@@ -105,7 +105,7 @@ class PlanConfig:
     time_limit_s: float | None = param(0.5, "wall-clock budget, a safety cap with "
                                        "max_iterations; none: no clock (needs "
                                        "max_iterations)", unit="s", lo=0.0, lo_open=True,
-                                       optional=True)
+                                       optional=True, flag="--time-limit")
     max_iterations: int | None = param(None, "deterministic budget: concurrent points / "
                                        "random candidates; none: the time limit alone",
                                        kind=INTEGER, lo=1, optional=True)
@@ -198,7 +198,3 @@ class PlanConfig:
             decomposition.parts, self.samples, self.sample_method, seed=seed,
             clearance_m=clearance_m))
 
-
-def default_of(name: str):
-    """The dataclass default of a PlanConfig field (for CLI help texts)."""
-    return {f.name: f.default for f in dataclasses.fields(PlanConfig)}[name]
