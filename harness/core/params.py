@@ -6,10 +6,10 @@ unit, range and help text, and everything else reads that declaration.
 harness.core.validate, so the messages are the ones every config gives); the experiment's
 TOML reader finds each key's config (harness.experiment.sections); the commands that run a
 stage generate their flags and ``--help`` from it (harness.cli.flags); and the parameter
-tables of docs/protocol.md are ``markdown_table`` of the stage's configs (a test compares
-them). A field whose values need more than a range (a tuple, a spec string, a value that
-depends on another field) declares ``kind=CUSTOM`` and its class checks it after
-``check``.
+tables of docs/protocol.md, docs/planners.md and docs/metrics.md are ``markdown_table`` of
+the stage's configs (a test compares them). A field whose values need more than a range
+(a tuple, a spec string, a value that depends on another field) declares ``kind=CUSTOM``
+and its class checks it after ``check``; one that may be None declares ``optional``.
 """
 
 from __future__ import annotations
