@@ -10,14 +10,14 @@ axes are independent, and the answer compares one to one with the analytic capac
 against a pure force; with gravity on the -z trials would carry k + 1 g and +z k - 1 g.
 docs/protocol.md ("Answers in physical units") has the reasons and the measurements.
 
-* **Gravity multiple** (``ShakeConfig.g_multiples``): per axis the largest multiple of the
+* **Gravity multiple** (``GAnswers.g_multiples``): per axis the largest multiple of the
   weight held, by bisection of *rising* steps on ``[0, g_max]`` (``g_iters`` halvings):
   each step rises along the smoothstep at ``g_rise_rate`` grip/s, then holds for
   ``window_s``. Bisection, not a ramp: the reported multiple is a load the grasp actually
   held for the whole window, and ``multiple + resolution`` one it did not (a ramp's break
   is a load passed while rising, never held). Rising, not instantaneous: a step is a shock
   load that breaks earlier than quasi-static loading (docs/protocol.md, "Protocol v2.1").
-* **Shake in g** (``ShakeConfig.shake_amplitude_g`` > 0): per axis one trial of the body
+* **Shake in g** (``GAnswers.shake_amplitude_g`` > 0): per axis one trial of the body
   force ``m A g sin(2 pi f t)`` for ``window_s`` (f = ``shake_frequency_hz``).
 * **Analytic counterpart**: the circular-cone L1 capacity against a pure force along the
   axis, times the compliant grip's normal-force total ``4 x grip_force_n``, over ``m g``.
