@@ -16,11 +16,13 @@ from harness.analytic.metrics import ScoreConfig
 from harness.core.errors import ConfigError
 from harness.core.params import CHOICE, FLAG, INTEGER, REAL, declared
 from harness.planners import PlanConfig, PlanConfigError
+from harness.planners.common_grasp import CommonGraspConfig
 from harness.sim.hand import HandConfig
 from harness.sim.protocol import PARTS, ShakeConfig
 from harness.sim.scene import SceneConfig
 
-DECLARED = [SceneConfig, HandConfig] + [cls for _, cls in PARTS] + [PlanConfig, ScoreConfig]
+DECLARED = ([SceneConfig, HandConfig] + [cls for _, cls in PARTS]
+            + [PlanConfig, ScoreConfig, CommonGraspConfig])
 
 
 def _build(cls, **kw):

@@ -350,22 +350,47 @@ def test_config_is_validated():
 
 
 def test_cli_flags_are_the_config_fields_with_their_defaults():
-    """One place of defaults: every flag of `harness common-grasp` is a CommonGraspConfig
-    field and its default is the field's."""
+    """One place of defaults: every flag of `harness common-grasp` but its own is a
+    declared CommonGraspConfig field (harness.cli.flags), every field but the
+    [common_grasp]-only ones has its flag, and --help shows the field's default."""
     import argparse
     import dataclasses
 
     from harness.cli.app import build_parser
+    from harness.core.params import default_text
     sub = next(a for a in build_parser()._actions
                if isinstance(a, argparse._SubParsersAction)).choices["common-grasp"]
     fields = {f.name: f.default for f in dataclasses.fields(CommonGraspConfig)}
-    dests = {a.dest: a.default for a in sub._actions if a.option_strings}
-    for dest, value in dests.items():
-        if dest in ("help", "objects", "scale", "out", "quiet"):
-            continue
-        assert dest in fields, dest
-        assert value == fields[dest], dest
-    assert set(fields) - set(dests) == {"plan_times_s", "grasp_sweep"}
+    own = {"help", "objects", "scale", "out", "quiet"}
+    flags = {a.dest.split("__")[-1]: a for a in sub._actions
+             if a.option_strings and a.dest not in own}
+    assert all(a.dest.startswith("search__") and a.default is None for a in flags.values())
+    assert set(fields) - set(flags) == {"objects", "plan_times_s", "grasp_sweep"}
+    assert set(flags) <= set(fields)
+    for name, action in flags.items():
+        assert f"default {default_text(fields[name])};" in action.help, name
+
+
+def test_the_parameter_table_is_the_declarations():
+    from pathlib import Path
+
+    from harness.core.params import markdown_table
+    text = (Path(__file__).resolve().parents[2] / "docs" / "common_grasp.md").read_text()
+    got = text.split("<!-- parameters [common_grasp]: generated -->", 1)[1]
+    assert got.split("<!-- end -->", 1)[0].strip() == markdown_table([CommonGraspConfig])
+
+
+def test_cli_flags_build_the_config_the_command_runs():
+    from harness.cli.app import build_parser
+    from harness.cli.common_grasp import _OWN, _owners
+    from harness.cli.flags import given
+    args = build_parser("common-grasp").parse_args(
+        ["common-grasp", "--objects", "box", "cylinder", "--out", "o", "--q-min", "0.2",
+         "--no-shake", "--max-members", "0"])
+    kw = given(args, _owners(), skip=_OWN)["search"]
+    assert kw == {"q_min": 0.2, "shake": False, "max_members": 0}
+    c = CommonGraspConfig(objects=("box", "cylinder"), **kw)
+    assert (c.q_min, c.shake, c.pictures, c.max_members) == (0.2, False, True, 0)
 
 
 # ---------------------------------------------------------------------------------------

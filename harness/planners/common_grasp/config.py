@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 from harness.core import defaults, validate
 from harness.core.errors import ConfigError
+from harness.core.params import check, param
 from harness.planners.strategies import CONCURRENT_STRATEGIES
 
 MAX_PLAN_TIME_S = 86_400.0  # one day: a longer per-object budget is a typo
@@ -58,25 +59,38 @@ class CommonGraspConfig:
             experiment's section defaults it to whether the config has a ``[planner]``.
     """
 
-    objects: tuple[str, ...] = ()
-    strategy: str = "uniform"
-    mu: float = defaults.MU
-    q_min: float = 0.1
-    distance_tol: float = 0.05
-    angle_tol_deg: float = 0.0
-    max_configs: int = 20
-    samples: int = 800
-    grasps_per_object: int = 100_000
-    plan_time_s: float = 3.0
-    plan_times_s: tuple[tuple[str, float], ...] = ()
-    iterations: int = 0
-    max_members: int = 32
-    configs: int = 3
-    best_sample: int = 2000
-    shake: bool = True
-    pictures: bool = True
-    seed: int = 0
-    grasp_sweep: bool = True
+    SECTION = "common_grasp"
+    objects: tuple[str, ...] = param((), "two or more objects of one scale ([] in a config: "
+                                     "its [objects] names)", allowed="two or more names")
+    strategy: str = param("uniform", "concurrent-point strategy of the planner",
+                          choices=CONCURRENT_STRATEGIES)
+    mu: float = param(defaults.MU, "Coulomb friction of the planning, scoring and "
+                      "simulation", lo=0.0, hi=10.0, lo_open=True)
+    q_min: float = param(0.1, "least eps_l1 of a feasible grasp (Q0)", lo=0.0, hi=1.0)
+    distance_tol: float = param(0.05, "relative tolerance on the six contact distances",
+                                lo=0.0, hi=0.5, lo_open=True)
+    angle_tol_deg: float = param(0.0, "tolerance on the normal-edge angles (0 = atan(mu))",
+                                 unit="deg", lo=0.0, hi=90.0)
+    max_configs: int = param(20, "at most this many common configurations listed", lo=1)
+    samples: int = param(800, "surface samples per object", lo=4)
+    grasps_per_object: int = param(100_000, "planned grasps kept per object", lo=4)
+    plan_time_s: float = param(3.0, "planner budget per object", unit="s", lo=0.0,
+                               hi=MAX_PLAN_TIME_S, lo_open=True)
+    plan_times_s: tuple[tuple[str, float], ...] = param(
+        (), "per-object budgets overriding plan_time_s", unit="s",
+        allowed="a table {object = seconds}")
+    iterations: int = param(0, "deterministic planner budget: concurrent points per object "
+                            "(0 = the time budget alone, not repeatable; with it the time "
+                            "is only a cap)", lo=0)
+    max_members: int = param(32, "cone members per concurrent point (0 = no cap)",
+                             allowed="0 or an integer >= 4")
+    configs: int = param(3, "configurations posed, shaken and drawn", lo=1, hi=1000)
+    best_sample: int = param(2000, "each object's best grasp: the best of the matched ones "
+                             "and this many more drawn uniformly", lo=1)
+    shake: bool = param(True, "shake the posed configurations in MuJoCo")
+    pictures: bool = param(True, "draw one PNG per posed configuration")
+    seed: int = param(0, "the root of every random stream", lo=0)
+    grasp_sweep: bool = param(True, "(harness run only) also run the config's grasp sweep")
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "objects", tuple(self.objects))
@@ -85,28 +99,14 @@ class CommonGraspConfig:
         if len(self.objects) == 1:
             raise ConfigError(f"objects = {list(self.objects)} is out of range; allowed "
                               "two or more objects, or [] for the [objects] names")
-        validate.choice(self, "strategy", CONCURRENT_STRATEGIES)
-        validate.real(self, "mu", 0, 10, lo_open=True)
-        validate.real(self, "q_min", 0, 1)
-        validate.real(self, "distance_tol", 0, 0.5, lo_open=True)
-        validate.real(self, "angle_tol_deg", 0, 90)  # 0 = atan(mu)
-        validate.integer(self, "max_configs", 1)
-        validate.integer(self, "samples", 4)
-        validate.integer(self, "grasps_per_object", 4)
-        validate.real(self, "plan_time_s", 0, MAX_PLAN_TIME_S, lo_open=True)
+        check(self)
         for name, t in self.plan_times_s:
             if isinstance(t, bool) or not isinstance(t, int | float) \
                     or not 0 < t <= MAX_PLAN_TIME_S:
                 raise ConfigError(f"plan_times_s.{name} = {t!r} is out of range; allowed a "
                                   f"number of seconds in (0, {MAX_PLAN_TIME_S:g}]")
-        validate.integer(self, "iterations", 0)  # 0 = the time budget alone
         if self.max_members != 0:
             validate.integer(self, "max_members", 4)  # 0 = no cap
-        validate.integer(self, "configs", 1, 1000)
-        validate.integer(self, "best_sample", 1)
-        validate.integer(self, "seed", 0)
-        for name in ("shake", "pictures", "grasp_sweep"):
-            validate.boolean(self, name)
 
     @property
     def angle_tol_rad(self) -> float:
