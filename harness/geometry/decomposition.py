@@ -43,6 +43,7 @@ import numpy as np
 
 from harness.core import validate
 from harness.core.errors import ConfigError, DecompositionWarning
+from harness.core.params import check, param
 from harness.geometry import parts_cache
 from harness.geometry.concavity import closed_volume, concavity, exact_hull
 from harness.geometry.convex_parts import VOLUME_RATIO_BAND, ConvexDecomposition
@@ -77,37 +78,33 @@ class CoacdParams:
     * ``seed`` is fixed so parts are reproducible (CoACD's search is stochastic).
     """
 
-    threshold: float = 0.03        # CoACD concavity threshold (0.01..1)
-    max_convex_hull: int = -1      # -1 = no limit
-    preprocess_mode: str = "auto"  # "auto" | "on" | "off" (manifold pre-processing / remeshing)
-    preprocess_resolution: int = 50
-    resolution: int = 2000
-    mcts_nodes: int = 20
-    mcts_iterations: int = 20
-    mcts_max_depth: int = 3
-    merge: bool = True
-    decimate: bool = False
-    max_ch_vertex: int = 256
-    extrude: bool = False
-    seed: int = 0
-    max_input_faces: int = 2000    # ours, not CoACD's: decimate larger inputs first; 0 = never
+    SECTION = "decomposition"
+    threshold: float = param(0.03, "CoACD concavity threshold", lo=0.01, hi=1.0)
+    max_convex_hull: int = param(-1, "most parts (-1: no limit)",
+                                 allowed="-1 or an integer in [1, 100000]")
+    preprocess_mode: str = param("auto", "manifold pre-processing (remeshing)",
+                                 choices=PREPROCESS_MODES)
+    preprocess_resolution: int = param(50, "pre-processing resolution", lo=20, hi=100)
+    resolution: int = param(2000, "concavity sampling resolution", lo=1000, hi=10_000)
+    mcts_nodes: int = param(20, "tree search: child nodes", lo=10, hi=40)
+    mcts_iterations: int = param(20, "tree search: iterations", lo=20, hi=2000)
+    mcts_max_depth: int = param(3, "tree search: depth", lo=1, hi=7)
+    merge: bool = param(True, "merge parts where the result stays convex enough")
+    decimate: bool = param(False, "CoACD's own decimation of each part")
+    max_ch_vertex: int = param(256, "vertices per part (with decimate)", lo=4, hi=100_000)
+    extrude: bool = param(False, "extrude the parts' faces")
+    seed: int = param(0, "CoACD's random seed (its search is stochastic)", lo=0,
+                      hi=2**32 - 1)
+    max_input_faces: int = param(2000, "ours: decimate a larger mesh to this many faces "
+                                 "before CoACD (0: never)",
+                                 allowed="0 or an integer in [100, 10000000]")
 
     def __post_init__(self) -> None:
-        validate.real(self, "threshold", 0.01, 1.0)
+        check(self)
         validate.integer(self, "max_convex_hull", -1, 100_000)
         if self.max_convex_hull == 0:
             raise ConfigError("max_convex_hull = 0 is out of range; allowed -1 (no limit) or "
                               "a positive number of parts")
-        validate.choice(self, "preprocess_mode", PREPROCESS_MODES)
-        validate.integer(self, "preprocess_resolution", 20, 100)
-        validate.integer(self, "resolution", 1000, 10_000)
-        validate.integer(self, "mcts_nodes", 10, 40)
-        validate.integer(self, "mcts_iterations", 20, 2000)
-        validate.integer(self, "mcts_max_depth", 1, 7)
-        for name in ("merge", "decimate", "extrude"):
-            validate.boolean(self, name)
-        validate.integer(self, "max_ch_vertex", 4, 100_000)
-        validate.integer(self, "seed", 0, 2**32 - 1)  # CoACD takes an unsigned int
         validate.integer(self, "max_input_faces", 0, 10_000_000)
         if 0 < self.max_input_faces < 100:
             raise ConfigError(f"max_input_faces = {self.max_input_faces} is out of range; "

@@ -15,6 +15,7 @@ import harness
 from harness.analytic.metrics import ScoreConfig
 from harness.core.errors import ConfigError
 from harness.core.params import CHOICE, FLAG, INTEGER, REAL, declared
+from harness.geometry.decomposition import CoacdParams
 from harness.planners import PlanConfig, PlanConfigError
 from harness.planners.common_grasp import CommonGraspConfig
 from harness.sim.hand import HandConfig
@@ -22,7 +23,7 @@ from harness.sim.protocol import PARTS, ShakeConfig
 from harness.sim.scene import SceneConfig
 
 DECLARED = ([SceneConfig, HandConfig] + [cls for _, cls in PARTS]
-            + [PlanConfig, ScoreConfig, CommonGraspConfig])
+            + [PlanConfig, ScoreConfig, CommonGraspConfig, CoacdParams])
 
 
 def _build(cls, **kw):

@@ -50,7 +50,10 @@ def test_the_profiles_line_names_every_registered_profile():
 def section_classes(section: str) -> list[type]:
     """The configs whose declared fields are a TOML section's keys, in config.toml's order
     of their fields (the scene and its hand, then the protocol's parts)."""
+    from harness.geometry.decomposition import CoacdParams
     from harness.sim.protocol import PARTS
+    if section == "decomposition":
+        return [CoacdParams]
     scene = [SceneConfig, HandConfig] if section == "simulation" else []
     return scene + [cls for _, cls in PARTS if cls.SECTION == section]
 
@@ -62,7 +65,7 @@ def test_the_reference_tables_are_the_declarations():
     same one). To refresh after a change: print(markdown_table(section_classes(s)))."""
     from harness.core.params import markdown_table
     text = DOC.read_text()
-    for section in ("simulation", "disturbances"):
+    for section in ("simulation", "disturbances", "decomposition"):
         table = markdown_table(section_classes(section))
         begin, end = f"<!-- parameters [{section}]: generated -->", "<!-- end -->"
         assert begin in text, f"docs/protocol.md lacks the marker {begin}"
