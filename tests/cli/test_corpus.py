@@ -368,6 +368,9 @@ class Outcome:
 def _process_state() -> dict:
     """What a command may change in the process and must not leave changed."""
     import matplotlib
+    # imported first: its import makes loggers (with MUJOCO_GL=egl, PyOpenGL's), an import
+    # side effect of a library the commands use, not state a command leaves behind
+    import mujoco  # noqa: F401
     loggers = {name: (lg.level, list(lg.handlers), lg.propagate, lg.disabled)
                for name, lg in logging.Logger.manager.loggerDict.items()
                if isinstance(lg, logging.Logger)}
