@@ -18,11 +18,10 @@ from __future__ import annotations
 import dataclasses
 import time
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
-from harness.core.seeds import stable_key
+from harness.core.seeds import STREAMS, seed_key_text, seed_streams, stable_key, stream_seed
 from harness.experiment.runner import TaskResult
 from harness.experiment.tasks import Task
 
@@ -31,24 +30,6 @@ SEED_COLUMNS = ["seed", "seed_key"]
 # Per-grasp outcome columns added from its trials (all NaN / 0 for a grasp never shaken).
 OUTCOME_COLUMNS = ["control_held", "trials", "trials_disturbed", "trials_held", "settled",
                    "hold_rate", "hold_rate_settled", "held_all"]
-STREAMS = ("sample", "plan", "shake", "keep", "score")
-
-
-def seed_key_text(ss: np.random.SeedSequence) -> str:
-    return ".".join(str(int(k)) for k in ss.spawn_key)
-
-
-def seed_streams(seed: int, seed_key: str | tuple[int, ...]) -> dict[str, Any]:
-    """The task's child streams {name: SeedSequence} from grasps.csv's seed columns."""
-    key = tuple(int(k) for k in seed_key.split(".")) if isinstance(seed_key, str) \
-        else tuple(seed_key)
-    root = np.random.SeedSequence(int(seed), spawn_key=key)
-    return dict(zip(STREAMS, root.spawn(len(STREAMS)), strict=True))
-
-
-def stream_seed(ss: np.random.SeedSequence) -> int:
-    """An integer seed (for configs that take one) drawn from a stream."""
-    return int(ss.generate_state(1, dtype=np.uint64)[0] % (2**63))
 
 
 # ---------------------------------------------------------------------------------------
