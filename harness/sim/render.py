@@ -5,6 +5,7 @@ fingertips, the applied disturbance as arrows), not a drawing of the planned con
 ``render_settled`` renders a grasp after its settle phase; ``film_trial`` runs one trial
 and keeps a few frames from its start to its end (``observe``: a callback on the
 GraspSim's steps, so the trial is the same one the shake runs: a frame changes no step);
+``film_settle`` does the same for a grasp's settle phase (approach, squeeze, release);
 ``filmstrip`` lays frames side by side, ``save_gif`` writes them as an animation (Pillow,
 a matplotlib dependency: no video codec needed).
 
@@ -69,16 +70,17 @@ class Painter:
     def close(self) -> None:
         self.r.close()
 
-    def frame(self, sim, segmentation: bool = False) -> np.ndarray:
+    def frame(self, sim, segmentation: bool = False, arrows: bool = True) -> np.ndarray:
         """(H, W, 3) uint8 RGB of the GraspSim's current state (segmentation: (H, W, 2)
-        int32 object ids and types instead)."""
+        int32 object ids and types instead); ``arrows``: the applied load drawn."""
         mj, m = self.mj, self.model
         radius = _radius(m, sim)
         self.cam.lookat[:] = sim.d.xipos[sim.body]
         self.cam.distance = DISTANCE_RADII * radius
         self.cam.azimuth, self.cam.elevation = AZIMUTH_DEG, ELEVATION_DEG
         self.r.update_scene(sim.d, self.cam)
-        _arrows(mj, self.r.scene, sim, radius)
+        if arrows:
+            _arrows(mj, self.r.scene, sim, radius)
         if segmentation:
             self.r.enable_segmentation_rendering()
             try:
@@ -126,14 +128,18 @@ def render_settled(sim, width: int = 480, height: int = 360) -> np.ndarray:
 def film_trial(sim, direction, magnitude: float, profile: str = "step", frames: int = 6,
                width: int = 320, height: int = 240, rise_rate: float | None = None):
     """Run one trial of the settled ``sim`` and keep ``frames`` frames evenly spaced over
-    the disturbance window (the first after its first chunk of steps, the last at the
-    trial's end) -> (list of (H, W, 3) frames, the trial's record). The trial runs its
+    the trial's schedule (the profile's: the window, after a step's rise; the ramp's whole
+    rise; the first frame after its first chunk of steps, the last at the trial's end; a
+    trial that drops the object ends early, with fewer frames) -> (list of (H, W, 3)
+    frames, the trial's record). The trial runs its
     whole window (early exit off: a decided trial would end after 0.1 s; the outcome is
     the early-exit one, docs/protocol.md v2.1) and the renderer only reads the state, so
     the record is ``sim.trial``'s with ``early_exit = false``."""
     if frames < 2:
         raise ValueError("frames must be >= 2 (the start and the end of the trial)")
-    n_window = max(1, int(round(sim.c.trial.window_s / sim.sc.timestep_s)))
+    from harness.sim.profiles import get_profile
+    rate = sim.c.disturbance.step_rise_rate if rise_rate is None else rise_rate
+    n_window = get_profile(profile).schedule(sim.c, sim.sc.timestep_s, magnitude, rate)[0]
     every = max(1, n_window // (frames - 1))
     shots: list[np.ndarray] = []
     with Painter(sim.m, width, height) as p:
@@ -156,6 +162,44 @@ def film_trial(sim, direction, magnitude: float, profile: str = "step", frames: 
         shots.append(p.frame(sim))
         sim.d.xfrc_applied[sim.body] = 0.0
     return shots, rec
+
+
+def film_settle(obj, points, normals, scene=None, shake=None, decomposition=None,
+                grasp_key: int = 0, frames: int = 6, width: int = 320, height: int = 240):
+    """Build and settle one grasp as :func:`harness.sim.shake.settle_grasp` does (same
+    arguments) and keep ``frames`` frames evenly spaced over its approach, squeeze and
+    settle (the first after the first chunk of steps, the last the state it ended in; a
+    settle that blows up ends early, with fewer frames) -> (frames, the GraspSim, the
+    settle record). No arrows: under gravity the weld's hold carries the weight with an
+    applied force, which is no disturbance. The renderer only reads the state, so the
+    record is settle_grasp's."""
+    from harness.sim.shake import settle_grasp
+    if frames < 2:
+        raise ValueError("frames must be >= 2 (the start and the end of the settle)")
+    shots: list[np.ndarray] = []
+    held: list[Painter] = []
+    plan: list[int] = []
+
+    def observe(s) -> None:
+        if not held:
+            held.append(Painter(s.m, width, height))
+            dt, t = s.sc.timestep_s, s.c.trial
+            n = max(1, int(round(t.approach_s / dt))) + int(round(t.squeeze_s / dt)) \
+                + int(round(t.settle_s / dt))
+            plan.append(max(1, n // (frames - 1)))
+        if len(shots) < frames - 1 and s.steps >= len(shots) * plan[0]:
+            shots.append(held[0].frame(s, arrows=False))
+
+    try:
+        sim, rec = settle_grasp(obj, points, normals, scene, shake, decomposition,
+                                grasp_key, observer=observe)
+        if not held:  # no step ran (nothing to film but the start)
+            held.append(Painter(sim.m, width, height))
+        shots.append(held[0].frame(sim, arrows=False))
+    finally:
+        for p in held:
+            p.close()
+    return shots, sim, rec
 
 
 def filmstrip(frames, gap: int = 4) -> np.ndarray:

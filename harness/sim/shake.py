@@ -97,21 +97,25 @@ def _configs(scene, shake) -> tuple[SceneConfig, ShakeConfig]:
 
 
 def settle_grasp(obj, points, normals, scene: SceneConfig | None = None,
-                 shake: ShakeConfig | None = None, decomposition=None, grasp_key: int = 0):
+                 shake: ShakeConfig | None = None, decomposition=None, grasp_key: int = 0,
+                 observer=None):
     """Build and settle one grasp -> ``(GraspSim, settle record)``; record status "settled"
     or a grasp-level failure (``GRASP_STATUSES`` but ``geometry_mismatch``, checked by
     :func:`shake_grasps`). grasp_key seeds the noisy controller (the grasp_id).
     points, normals: object frame. The scene is built in the scene frame
     (harness.sim.frame: origin at the centre of mass, axes the object's): the GraspSim's
     world positions are scene-frame, its directions and wrenches the object's.
+    ``observer``: called with the GraspSim after every step chunk of the settle
+    (GraspSim.observer; harness.sim.render.film_settle films it), None after it.
     """
     scene, shake = _configs(scene, shake)
     frame = sim_frame(obj, scene, decomposition)
-    return _settle(frame, frame.points(points), normals, scene, shake, grasp_key)
+    return _settle(frame, frame.points(points), normals, scene, shake, grasp_key,
+                   observer=observer)
 
 
 def _settle(frame, points, normals, scene: SceneConfig, shake: ShakeConfig, grasp_key: int,
-            execution=None):
+            execution=None, observer=None):
     """settle_grasp in the scene frame (points already mapped). execution: a
     ``harness.sim.execution.Execution`` of the planned grasp, drawn in the scene frame: the
     scene puts the tips where it landed them, with its servo frames; the controller still
@@ -134,7 +138,11 @@ def _settle(frame, points, normals, scene: SceneConfig, shake: ShakeConfig, gras
         forces = execution.forces(forces)
     sim = GraspSim(model, info, scene, shake, forces, balanced, rho)
     measured = (com, rho, scene.mu, external) if shake.grip.controller == "measured" else None
-    return sim, sim.settle(measured)
+    sim.observer = observer
+    try:
+        return sim, sim.settle(measured)
+    finally:
+        sim.observer = None
 
 
 def _capacities(points, normals, com, rho, mu, dirs, scene, shake) -> dict[str, np.ndarray]:

@@ -88,6 +88,22 @@ def test_filming_a_trial_changes_none_of_its_physics(box, tmp_path):
     assert _gif_seconds(tmp_path / "t.gif") == pytest.approx(4 * 0.25)
 
 
+def test_filming_a_settle_changes_none_of_its_physics(box):
+    shots, sim, rec = render.film_settle(box, BOX_P, BOX_N, frames=4, width=160, height=120)
+    plain, want = settle_grasp(box, BOX_P, BOX_N)
+    assert rec.keys() == want.keys()
+    for k in rec:
+        assert rec[k] == want[k] or (rec[k] != rec[k] and want[k] != want[k]), k
+    assert np.array_equal(sim.state, plain.state) and sim.observer is None
+    assert len(shots) == 4 and all(f.shape == (120, 160, 3) for f in shots)
+    # from the tips' approach (a gap between them and the object) to the settled grasp:
+    # the last frame is the settled scene as render_settled shows it, the first differs
+    assert np.array_equal(shots[-1], render.render_settled(plain, 160, 120))
+    assert np.any(shots[0] != shots[-1])
+    with pytest.raises(ValueError, match="frames"):
+        render.film_settle(box, BOX_P, BOX_N, frames=1)
+
+
 def _gif_seconds(path) -> float:
     """The GIF's running time (Pillow merges identical consecutive frames into one longer
     frame: a grasp that held still films as fewer, longer frames)."""
