@@ -2,7 +2,8 @@
 
 report.json ``drawn`` records, for each PNG the report wrote, the key of what it was
 drawn from (:func:`inputs_key`: the tables' SHA-256, the config values it uses, the
-source of the code that draws it, matplotlib's version) and the PNG's own SHA-256. A
+source of the code that draws it, matplotlib's version) and the PNG's own SHA-256, and
+for a rendered trial what its re-simulation gave (``meta``, which its caption states). A
 re-run of ``harness report`` keeps a PNG only when both still match, so a first report
 (no report.json, or one from an older harness) draws everything, and a PNG edited or
 deleted since is drawn again.
@@ -18,7 +19,8 @@ from pathlib import Path
 DRAWING_CODE = ("report/plots.py", "report/pictures.py", "report/tables.py", "report/values.py",
                 "report/predictors.py", "report/breaking.py", "report/strategies.py",
                 "report/fidelity.py", "core/stats.py", "analytic/friction.py",
-                "geometry/objects.py", "geometry/primitives.py", "geometry/loading.py")
+                "geometry/objects.py", "geometry/primitives.py", "geometry/loading.py",
+                "report/rendered.py", "report/rendering.py", "sim/render.py")
 
 # and the libraries that draw them or build and decimate the meshes
 DRAWING_PACKAGES = ("matplotlib", "numpy", "trimesh", "fast-simplification", "pillow")
@@ -78,20 +80,27 @@ class Drawn:
     def kept(self, name: str, key: str) -> bool:
         """True (and recorded) when ``name`` was drawn from ``key`` by the last report
         and the file is still the one it wrote."""
+        return self.kept_meta(name, key) is not None
+
+    def kept_meta(self, name: str, key: str) -> dict | None:
+        """:meth:`kept`, answering the ``meta`` recorded with the PNG ({} when none)
+        instead of True, and None instead of False."""
         prev = self._prev.get(name)
         if not isinstance(prev, dict) or prev.get("key") != key:
-            return False
+            return None
         sha = _file_sha256(self.out_dir / name)
         if sha is None or sha != prev.get("sha256"):
-            return False
-        self.record[name] = {"key": key, "sha256": sha}
-        return True
+            return None
+        meta = prev.get("meta") if isinstance(prev.get("meta"), dict) else {}
+        self.record[name] = {"key": key, "sha256": sha} | ({"meta": meta} if meta else {})
+        return meta
 
-    def add(self, name: str, key: str) -> None:
-        """Record ``name``, just drawn from ``key``."""
+    def add(self, name: str, key: str, meta: dict | None = None) -> None:
+        """Record ``name``, just drawn from ``key`` (``meta``: what else its caption
+        states, kept with it)."""
         sha = _file_sha256(self.out_dir / name)
         if sha is not None:
-            self.record[name] = {"key": key, "sha256": sha}
+            self.record[name] = {"key": key, "sha256": sha} | ({"meta": meta} if meta else {})
 
 
 def _file_sha256(path: Path) -> str | None:
