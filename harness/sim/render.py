@@ -60,6 +60,15 @@ class Painter:
         model.vis.headlight.diffuse[:] = 0.75
         self.model = model
         self.cam = mujoco.MjvCamera()
+        self._look = _look(model)
+
+    def takes(self, model) -> bool:
+        """Whether this Painter draws ``model``'s states: its own model, or one that looks
+        the same (the same bodies, geoms and meshes: another grasp of the same object and
+        hand, whose fingertips sit elsewhere; MuJoCo places each geom from the state, so
+        the frame is the one ``model``'s own Painter gives). Making a Painter (its GL
+        render context) costs ~0.1 s on a software renderer, a frame ~5 ms."""
+        return model is self.model or _look(model) == self._look
 
     def __enter__(self) -> Painter:
         return self
@@ -74,6 +83,9 @@ class Painter:
         """(H, W, 3) uint8 RGB of the GraspSim's current state (segmentation: (H, W, 2)
         int32 object ids and types instead); ``arrows``: the applied load drawn."""
         mj, m = self.mj, self.model
+        if sim.m is not m and not self.takes(sim.m):
+            raise ValueError("this Painter was made for a model that looks different (other "
+                             "geoms or meshes): make one for this GraspSim's model")
         radius = _radius(m, sim)
         self.cam.lookat[:] = sim.d.xipos[sim.body]
         self.cam.distance = DISTANCE_RADII * radius
@@ -88,6 +100,21 @@ class Painter:
             finally:
                 self.r.disable_segmentation_rendering()
         return self.r.render().copy()
+
+
+def _look(model) -> str:
+    """SHA-256 of what a frame draws of a model besides the state: its sizes, bodies,
+    geoms, meshes and visual settings."""
+    import hashlib
+    h = hashlib.sha256()
+    for name in ("nbody", "ngeom", "nmesh", "nmat", "ntex", "nlight", "nsite", "ntendon",
+                 "nflex", "nskin"):
+        h.update(f"{name} {getattr(model, name, 0)};".encode())
+    for name in ("body_parentid", "geom_type", "geom_dataid", "geom_size", "geom_rgba",
+                 "geom_matid", "geom_group", "geom_bodyid", "geom_rbound", "mesh_vertadr",
+                 "mesh_vertnum", "mesh_faceadr", "mesh_facenum", "mesh_vert", "mesh_face"):
+        h.update(np.ascontiguousarray(getattr(model, name)).tobytes())
+    return h.hexdigest()
 
 
 def _radius(model, sim) -> float:
@@ -119,8 +146,13 @@ def _arrows(mj, scene, sim, radius: float) -> None:
         scene.ngeom += 1
 
 
-def render_settled(sim, width: int = 480, height: int = 360) -> np.ndarray:
-    """The settled grasp (call after ``sim.settle``), at rest with no load."""
+def render_settled(sim, width: int = 480, height: int = 360,
+                   painter: Painter | None = None) -> np.ndarray:
+    """The settled grasp (call after ``sim.settle``), at rest with no load; drawn by
+    ``painter`` where given (it must take the sim's model, :meth:`Painter.takes`; its own
+    size is used), else by a Painter of its own."""
+    if painter is not None:
+        return painter.frame(sim)
     with Painter(sim.m, width, height) as p:
         return p.frame(sim)
 

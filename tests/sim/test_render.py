@@ -62,6 +62,23 @@ def test_the_same_frame_on_every_run(box):
     assert frames[0].std() > 10  # not a blank frame
 
 
+def test_one_painter_draws_every_grasp_of_an_object(box, settled):
+    """A Painter takes another grasp's model of the same object (only the fingertips'
+    places differ) and draws its frame exactly as that model's own Painter does; a model
+    of another object it refuses."""
+    other, _ = settle_grasp(box, BOX_P * [1, 1, -1], BOX_N)
+    assert not np.array_equal(other.m.body_pos, settled.m.body_pos)
+    own = render.render_settled(other, 160, 120)
+    with render.Painter(settled.m, 160, 120) as p:
+        assert p.takes(other.m)
+        assert np.array_equal(render.render_settled(other, painter=p), own)
+        assert not np.array_equal(p.frame(settled), own)
+        cyl, _ = settle_grasp(load_object("cylinder"), BOX_P * 0.5, BOX_N)
+        assert not p.takes(cyl.m)
+        with pytest.raises(ValueError, match="looks different"):
+            p.frame(cyl)
+
+
 def test_filming_a_trial_changes_none_of_its_physics(box, tmp_path):
     u = -np.eye(6)[0]
     sim, _ = settle_grasp(box, BOX_P, BOX_N)
