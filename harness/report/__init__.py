@@ -29,6 +29,8 @@ One concept per module, imports pointing down (tests/test_layout.py):
   :mod:`~harness.report.fidelity`);
 * :mod:`~harness.report.plots`: the PNG plots;
 * :mod:`~harness.report.pictures`: the grasp pictures;
+* :mod:`~harness.report.rendered`: which trials are rendered, and their section;
+  :mod:`~harness.report.rendering`: them re-simulated and rendered (harness.sim.render);
 * :mod:`~harness.report.drawn`: which PNGs of the last report are kept;
 * :mod:`~harness.report.markdown`: :func:`write_report`, report.md and
   report.json, from the sections of :mod:`~harness.report.markdown_findings`

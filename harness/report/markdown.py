@@ -21,6 +21,7 @@ from harness.report.plots import (
     plot_reliability,
     plot_roc,
 )
+from harness.report.rendered import rendered_files
 from harness.report.sections import ReportInputs, compute_numbers, render_sections
 from harness.report.tables import (
     METRIC_LABEL,
@@ -171,7 +172,11 @@ def _write_report(out_dir: Path, say, digests, tables, cfg, g, pictures_job, dra
         g["object"].astype(str)) if o in kept_pictures or o in new} if len(g) else {}
     nums["pictures"] = pictures
     nums["picture_rank_metric"] = headline_metric(g) if len(g) else None
-    nums["plots"] = sorted(plots) + sorted(pictures.values())
+    # the rendered trials: re-simulated from the folder (harness.report.rendering)
+    from harness.report.rendering import render_trials
+    nums["rendered"] = render_trials(out_dir, nums["rendered_picks"], g, tables["config"], cfg,
+                                     drawn, data, say)
+    nums["plots"] = sorted(plots) + sorted(pictures.values()) + rendered_files(nums)
     nums["common"] = COMMON_MD.as_posix() if (out_dir / COMMON_MD).is_file() else None
     nums["drawn"] = drawn.record
     nums = json_ready(nums)

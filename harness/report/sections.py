@@ -7,7 +7,8 @@ numbers of the sections before it (``nums``), and a ``late`` section runs after 
 other one (the findings, which summarise them all). ``render(nums, inputs)`` returns the
 section's Markdown lines ([] when the sweep has nothing for it). After the sections come
 the plots and the common-grasp output, which the report writer draws and includes
-itself (harness.report.markdown).
+itself (harness.report.markdown); so does it the rendered trials, whose picks the
+``rendered`` section computes and whose pictures it shows.
 
 Adding one: its module (compute and render), its entry here (``register_section``, at its
 place), its description in docs/formats.md (report.md) and its test; docs/extending.md
@@ -37,6 +38,7 @@ from harness.report.markdown_tables import (
     strategy_section,
     sweep_section,
 )
+from harness.report.rendered import rendered_picks, rendered_section
 from harness.report.tables import POPULATIONS, population
 
 
@@ -141,6 +143,9 @@ for _s in (
     Section("hold_groups", lambda nums, i: hold_group_section(nums)),
     Section("strategies", lambda nums, i: strategy_section(nums),
             lambda i, nums: n.strategy_numbers(i.g, i.tables)),
+    # the picks here; write_report re-simulates and renders them (harness.report.rendering)
+    Section("rendered", lambda nums, i: rendered_section(nums),
+            lambda i, nums: {"rendered_picks": rendered_picks(i.g, i.tables["trials"])}),
     Section("gravity", lambda nums, i: g_section(nums), _gravity),
     Section("fidelity", lambda nums, i: fidelity_section(nums, i.tables["trials"]),
             lambda i, nums: {"fidelity": n.fidelity_numbers(i.tables["trials"])}),
