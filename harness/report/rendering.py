@@ -198,13 +198,19 @@ def render_trials(out_dir: Path, picks: dict, g, raw: dict, cfg: dict, drawn, da
     say("rendered trials ..." + (f" ({kept} unchanged since the last report: kept)"
                                  if kept else "") + (f" ({len(todo)} to render)" if todo else ""))
     if todo:
-        _render_todo(out_dir, todo, g, keys, cfg, drawn, out, picks["metric"])
+        try:
+            _render_todo(out_dir, todo, g, keys, cfg, drawn, out, picks["metric"])
+        except Exception as exc:  # the pictures are an extra: the report goes on without
+            out["note"] = (f"No rendered trials: {type(exc).__name__}: "
+                           f"{str(exc).splitlines()[0][:200] if str(exc) else ''} (a bug: "
+                           "please report it)")
     return out
 
 
 def _record(out: dict, name: str, kind: str, obj: str, what, meta: dict) -> None:
     if kind == "scene":
-        panels = [p | {"resim_settle": s} for p, s in zip(what, meta["settle"], strict=True)]
+        settle = meta.get("settle") or [None] * len(what)
+        panels = [p | {"resim_settle": s} for p, s in zip(what, settle, strict=False)]
         out["scenes"][obj] = {"file": name, "panels": panels}
     else:
         out["films"][kind] = what | {"file": name} | meta

@@ -260,3 +260,19 @@ def test_a_config_this_version_cannot_build_is_one_line(folder, tmp_path, edit, 
     notes = [ln for ln in sec.splitlines() if ln.startswith("(")]
     assert len(notes) == 1 and notes[0].startswith(f"(No rendered trials: {says}"), notes
     assert not list(d.glob("rendered_*.png")) and "## Plots" in md
+
+
+def test_an_unexpected_error_is_one_line_too(folder, tmp_path, monkeypatch):
+    """The pictures are an extra: even an error nobody planned for (here: the captions
+    break) leaves the report whole, with the error named in one line."""
+    def broken(*a, **k):
+        raise RuntimeError("caption font exploded")
+    d = _copy(folder, tmp_path / "bug")
+    (d / "report.json").unlink()
+    monkeypatch.setattr(rendering, "captioned", broken)
+    write_report(d)
+    _, md = _report(d)
+    notes = [ln for ln in _section(md).splitlines() if ln.startswith("(")]
+    assert notes == ["(No rendered trials: RuntimeError: caption font exploded (a bug: "
+                     "please report it))"]
+    assert "## Plots" in md and "grasps_box.png" in md
