@@ -368,9 +368,6 @@ class Outcome:
 def _process_state() -> dict:
     """What a command may change in the process and must not leave changed."""
     import matplotlib
-    # imported first: its import makes loggers (with MUJOCO_GL=egl, PyOpenGL's), an import
-    # side effect of a library the commands use, not state a command leaves behind
-    import mujoco  # noqa: F401
     loggers = {name: (lg.level, list(lg.handlers), lg.propagate, lg.disabled)
                for name, lg in logging.Logger.manager.loggerDict.items()
                if isinstance(lg, logging.Logger)}
@@ -497,7 +494,15 @@ def test_in_process_cases_leave_the_process_as_they_found_it(corpus: Path, tmp_p
                  ["report", str(corpus / "unfinished_results")],
                  ["plan", "--object", "box", "--out", str(corpus)]):
         assert run_cli(argv, cwd=tmp_path).returncode == 2
-        assert _process_state() == state, argv
+        now = _process_state()
+        # a library imported for the first time (trimesh, networkx, PyOpenGL under
+        # MUJOCO_GL=egl) makes its loggers: they must be as logging makes them (level 0,
+        # no handler, propagating, enabled), and every logger that was there unchanged
+        new = {k: v for k, v in now["loggers"].items() if k not in state["loggers"]}
+        assert all(v == (0, [], True, False) for v in new.values()), (argv, new)
+        now["loggers"] = {k: v for k, v in now["loggers"].items() if k in state["loggers"]}
+        assert now == state, argv
+        state = _process_state()
 
 
 def test_corpus_has_the_issue_size():
