@@ -232,13 +232,15 @@ _RANDOM_LABELS = {
 }
 _COMMON_LABELS = {
     "found": "grasps returned",
-    "found_total": "distinct grasps found",
+    "found_index_sets": "sample-index 4-sets found",
+    "distinct": "distinct grasps (tolerance)",
+    "first_iteration": "iteration of the first grasp",
     "time_s": "planning time (s)",
     "stopped_by": "stopped by",
 }
 _ORDER = ("candidates", "empty_points", "unspannable_points", "centres_tried", "centres_used",
-          "prefilter_passed", "fc_tested", "fc_passed", "found", "found_total", "time_s",
-          "stopped_by")
+          "prefilter_passed", "fc_tested", "fc_passed", "found", "found_index_sets",
+          "distinct", "first_iteration", "time_s", "stopped_by")
 
 
 def stat_lines(stats: dict, strategy: str) -> list[tuple[str, str, object]]:

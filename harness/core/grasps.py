@@ -37,6 +37,11 @@ class GraspSet:
     normals:    (G, 4, 3) float, outward unit normals.
     concurrent: (G, 3) float, concurrent point per grasp (NaN rows when there is none).
     stats:      planner counters (candidates tried, pre-filter passes, time used, ...).
+    found_iteration: (G,) int, the planner iteration each grasp was found at (1-based
+                concurrent point or random candidate; -1 when unknown): deterministic
+                under an iteration budget, grasps.csv column ``found_iteration``.
+    found_s:    (G,) float, planning time (s) when each grasp was found (NaN when
+                unknown); wall clock, so never written to the deterministic tables.
     """
 
     indices: np.ndarray
@@ -48,6 +53,8 @@ class GraspSet:
     seed: int | None = None
     grasp_ids: np.ndarray | None = None
     stats: dict = field(default_factory=dict)
+    found_iteration: np.ndarray | None = None
+    found_s: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         pts = np.asarray(self.points, dtype=float).reshape(-1, N_CONTACTS, 3)
@@ -58,8 +65,13 @@ class GraspSet:
                else np.asarray(self.concurrent, dtype=float).reshape(g, 3))
         ids = (np.arange(g, dtype=np.int64) if self.grasp_ids is None
                else np.asarray(self.grasp_ids, dtype=np.int64).reshape(g))
+        it = (np.full(g, -1, np.int64) if self.found_iteration is None
+              else np.asarray(self.found_iteration, dtype=np.int64).reshape(g))
+        ts = (np.full(g, np.nan) if self.found_s is None
+              else np.asarray(self.found_s, dtype=float).reshape(g))
         for name, arr in (("points", pts), ("normals", nrm), ("indices", idx),
-                          ("concurrent", con), ("grasp_ids", ids)):
+                          ("concurrent", con), ("grasp_ids", ids),
+                          ("found_iteration", it), ("found_s", ts)):
             arr = np.ascontiguousarray(arr)
             arr.setflags(write=False)
             object.__setattr__(self, name, arr)
@@ -75,7 +87,8 @@ class GraspSet:
         rows = np.asarray(rows)
         return GraspSet(self.indices[rows], self.points[rows], self.normals[rows],
                         self.concurrent[rows], self.object, self.strategy, self.seed,
-                        self.grasp_ids[rows], dict(self.stats))
+                        self.grasp_ids[rows], dict(self.stats),
+                        self.found_iteration[rows], self.found_s[rows])
 
     def to_frame(self):
         """The grasp table as a pandas DataFrame with the contract's columns, in order."""
@@ -129,8 +142,11 @@ class GraspSet:
             return df[col].iloc[0] if col in df.columns and g else default
 
         seed = int(seeds[0]) if g and seeds[0] != -2 else None
+        found_it = (_integers(df, ["found_iteration"], source)[:, 0]
+                    if "found_iteration" in df.columns else None)
         return cls(idx, pts, nrm, con, object=str(first("object", "")),
-                   strategy=str(first("strategy", "")), seed=seed, grasp_ids=ids)
+                   strategy=str(first("strategy", "")), seed=seed, grasp_ids=ids,
+                   found_iteration=found_it)
 
 
 def _to_float(col):

@@ -287,7 +287,7 @@ def run_task(cfg, task: Task, *, decomposition=None, lock_dir: str | Path | None
             "prefilter_passed": st.get("prefilter_passed"), "found": found,
             # distinct grasps the budget found before max_grasps kept a subset: the
             # uncapped count a planning rate needs (found stops at the cap)
-            "found_total": st.get("found_total", found),
+            "found_total": st.get("found_index_sets", found),
             "stopped_by": st.get("stopped_by"), "planner_time_s": st.get("time_s"),
             "decomposition_warnings": list(decomp_warnings)}
     return TaskResult(grasps, trials, info)

@@ -251,7 +251,7 @@ class ConcurrentPlanner(Planner):
             for attempt in range(1 + (cfg.medial_retries if medial else 0)):
                 p = sample_point(rng)
                 spanning, timed_out = self._point(p, pts, nrm, mu_eff, min_d, rng, deadline,
-                                                  acc, stats)
+                                                  acc, stats, self._quota(acc, stats))
                 if medial:
                     stats["centres_tried"] += 1
                     stats["centres_replaced"] += attempt > 0
@@ -267,9 +267,26 @@ class ConcurrentPlanner(Planner):
         stats["mean_members"] = self._members_total / max(stats["candidates"], 1)
         return stats
 
-    def _point(self, p, pts, nrm, mu_eff, min_d, rng, deadline, acc, stats):
+    def _quota(self, acc: GraspAccumulator, stats: dict) -> int | None:
+        """The most grasps the next point may give: grasps_per_point, and with
+        enough_grasps the distinct grasps still missing spread evenly over the points
+        left of the iteration budget (all of them at once without one), so that the
+        enough_grasps candidates come from every point the budget allows, as max_grasps'
+        "spread" did, at the cost of drawing them (``_point_k``) instead of enumerating
+        every point."""
+        cfg = self.config
+        if cfg.enough_grasps is None:
+            return cfg.grasps_per_point
+        need = max(cfg.enough_grasps - acc.tracker.count, 1)
+        left = (cfg.max_iterations - stats["candidates"] + 1
+                if cfg.max_iterations is not None else 1)
+        share = -(-need // max(left, 1))
+        return share if cfg.grasps_per_point is None else min(share, cfg.grasps_per_point)
+
+    def _point(self, p, pts, nrm, mu_eff, min_d, rng, deadline, acc, stats, k_want=None):
         """Enumerate (or sample) one concurrent point's positively spanning 4-subsets into
-        ``acc``. Returns (spanning subsets found, whether the time limit cut it)."""
+        ``acc`` (at most ``k_want`` of them, drawn, when given: ``_point_k``). Returns
+        (spanning subsets found, whether the time limit cut it)."""
         cfg = self.config
         idx, v = cone_membership(p, pts, nrm, mu_eff, min_d)
         self._members_total += len(idx)
@@ -287,11 +304,11 @@ class ConcurrentPlanner(Planner):
             # No 4-subset can positively span: skip the C(k, 4) tests (the l_shape's
             # second near_cm point of seed 4 drew 2 M subsets, ~1 s, for nothing).
             stats["unspannable_points"] += 1
-            if cfg.grasps_per_point is None and total > cfg.enumerate_limit:
+            if k_want is None and total > cfg.enumerate_limit:
                 _skip_draws(rng, len(idx), cfg.enumerate_limit)
             return 0, False
-        if cfg.grasps_per_point is not None:
-            return self._point_k(p, idx, v, total, rng, deadline, acc, stats)
+        if k_want is not None:
+            return self._point_k(p, idx, v, total, rng, deadline, acc, stats, k_want)
         if total <= cfg.enumerate_limit:
             chunks = spanning_quadruples(v, cfg.span_margin)
         else:
@@ -302,7 +319,7 @@ class ConcurrentPlanner(Planner):
             stats["prefilter_passed"] += n_tested
             tested += n_tested
             spanning += len(quads)
-            acc.add(idx[quads], concurrent=p)
+            acc.add(idx[quads], concurrent=p, iteration=stats.get("candidates", 0))
             if acc.full:
                 break
             if acc.time_up(deadline):  # safety cap, between chunks
@@ -314,9 +331,10 @@ class ConcurrentPlanner(Planner):
                                            else spanning / max(tested, 1) * total)
         return spanning, timed_out
 
-    def _point_k(self, p, idx, v, total, rng, deadline, acc, stats):
-        """grasps_per_point = K: a uniform random K of the point's positively spanning
-        4-subsets (all of them if fewer), at no more than about one enumeration's cost.
+    def _point_k(self, p, idx, v, total, rng, deadline, acc, stats, k_want=None):
+        """K = ``k_want`` (grasps_per_point, or enough_grasps' share: ``_quota``): a
+        uniform random K of the point's positively spanning 4-subsets (all of them if
+        fewer), at no more than about one enumeration's cost.
 
         Uniform draws, the first K distinct spanning ones kept (successive distinct
         draws are a uniform sample without replacement), stop as soon as K are found:
@@ -329,11 +347,11 @@ class ConcurrentPlanner(Planner):
         keeps what was found (as plain enumeration does).
         """
         cfg = self.config
-        k_want = cfg.grasps_per_point
+        k_want = cfg.grasps_per_point if k_want is None else k_want
         lam = cfg.span_margin
         sampled = total > cfg.enumerate_limit
         if len(idx) <= SMALL_SET:  # one array of <= C(32, 4) subsets: enumerate
-            return self._enumerate_k(p, idx, v, total, rng, deadline, acc, stats)
+            return self._enumerate_k(p, idx, v, total, rng, deadline, acc, stats, k_want)
         budget = cfg.enumerate_limit if sampled else max(1, total // K_DRAW_FRACTION)
         keys_found: list[np.ndarray] = []
         quads_found: list[np.ndarray] = []
@@ -365,7 +383,7 @@ class ConcurrentPlanner(Planner):
             chunk = min(2 * chunk, SAMPLE_CHUNK)
         if n_found < k_want and not sampled and not timed_out:
             # Few spanning subsets: enumerate them all (exact), as without the cap.
-            return self._enumerate_k(p, idx, v, total, rng, deadline, acc, stats)
+            return self._enumerate_k(p, idx, v, total, rng, deadline, acc, stats, k_want)
         if sampled:
             stats["points_sampled"] += 1
         if n_found >= k_want:
@@ -373,13 +391,15 @@ class ConcurrentPlanner(Planner):
         if not timed_out:
             stats["spanning_estimate"] += spanning_draws / max(drawn, 1) * total
         if n_found:
-            acc.add(idx[np.concatenate(quads_found)], concurrent=p)
+            acc.add(idx[np.concatenate(quads_found)], concurrent=p,
+                    iteration=stats.get("candidates", 0))
         return n_found, timed_out
 
-    def _enumerate_k(self, p, idx, v, total, rng, deadline, acc, stats):
+    def _enumerate_k(self, p, idx, v, total, rng, deadline, acc, stats, k_want=None):
         """Every positively spanning 4-subset of the point, then a uniform random K of
         them in generation order (the grasps_per_point path for points that have few)."""
         cfg = self.config
+        k_want = cfg.grasps_per_point if k_want is None else k_want
         kept, spanning, timed_out = [], 0, False
         for quads, n_tested in spanning_quadruples(v, cfg.span_margin):
             stats["prefilter_passed"] += n_tested
@@ -392,10 +412,10 @@ class ConcurrentPlanner(Planner):
             stats["spanning_estimate"] += spanning
         if spanning:
             quads = np.concatenate(kept)
-            if len(quads) > cfg.grasps_per_point:
-                pick = np.sort(rng.choice(len(quads), cfg.grasps_per_point, replace=False))
+            if len(quads) > k_want:
+                pick = np.sort(rng.choice(len(quads), k_want, replace=False))
                 quads = quads[pick]
-            acc.add(idx[quads], concurrent=p)
+            acc.add(idx[quads], concurrent=p, iteration=stats.get("candidates", 0))
         return spanning, timed_out
 
 

@@ -44,6 +44,13 @@ CLI_MAX_GRASPS = 500           # grasps written; with no budget flag given, each
                                # keeps CLI_MAX_GRASPS / CLI_MAX_ITERATIONS (32) of its own
 CLI_TIME_LIMIT_S = 60.0        # safety cap, s, under an iteration budget
 
+# enough_grasps of the shipped sweeps and `harness evaluate`: this many times keep_grasps
+# distinct FC candidates (docs/planners.md, "Stop when enough"). The kept subset is then
+# a uniform 1 in 4 of the candidates, so the grasps shaken still depend on the keep
+# stream, and a quarter of the candidates could be lost to the tolerance without
+# keep_grasps running short.
+ENOUGH_MULTIPLE = 4
+
 
 class PlanConfigError(ConfigError, PlannerError):
     """A planner setting that is unknown or out of range (both a ConfigError, as every
@@ -83,6 +90,13 @@ class PlanConfig:
                     candidates are i.i.d., so its first N already are a uniform sample.
     medial_retries: replacements are not counted as iterations (stats "centres_tried" /
                     "centres_used").
+    enough_grasps:  a deterministic budget (no clock): the run ends on the grasp that
+                    makes this many distinct grasps (harness.planners.diversity, in the
+                    order found; FC ones, except the unfiltered random control, whose
+                    candidates are not tested), stats "stopped_by" = "enough_grasps". The
+                    concurrent planner then draws each point's share (the missing number
+                    over the points left of max_iterations, as grasps_per_point does)
+                    instead of enumerating it. A sweep sets ENOUGH_MULTIPLE x keep_grasps.
     """
 
     SECTION = "planner"
@@ -114,6 +128,11 @@ class PlanConfig:
     grasp_selection: str = param("spread", "with max_grasps: a uniform random N of all "
                                  "grasps found (spread) or the first N (first)",
                                  choices=GRASP_SELECTIONS)
+    enough_grasps: int | None = param(None, "stop once this many distinct FC grasps are "
+                                      "found (harness.planners.diversity; shipped sweeps: "
+                                      "4 x keep_grasps); concurrent: each point's share "
+                                      "drawn, not enumerated; none: no such stop",
+                                      kind=INTEGER, lo=1, optional=True)
     prefilter: bool = param(True, "random4sp: Borst's pre-filter")
     max_members: int | None = param(None, "concurrent: cap on cone members per point (a "
                                     "random subset); none: no cap (Watcharawisetkul)",

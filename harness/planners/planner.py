@@ -8,11 +8,23 @@ with its counters in ``stats``:
   candidates drawn (random4sp);
 - ``prefilter_passed``: candidates that passed Borst's pre-filter (random4sp) or
   four-subsets tested for positive span (concurrent);
-- ``found``: grasps returned; ``found_total``: distinct grasps found within the budget
-  (larger than ``found`` when ``max_grasps`` kept a uniform subset, PlanConfig
-  ``grasp_selection = "spread"``); ``time_s``: wall time of the planning loop (the
+- ``found``: grasps returned; ``found_index_sets``: distinct sample-index 4-sets found
+  within the budget (every positively spanning 4-subset of a concurrent point's members,
+  so mostly grasps sharing three of four contacts; larger than ``found`` when
+  ``max_grasps`` kept a uniform subset, PlanConfig ``grasp_selection = "spread"``; the
+  name ``found_total`` before issue 29); ``time_s``: wall time of the planning loop (the
   budget); ``prepare_s``: cached per-sample-set preprocessing before it (medial_point);
-- ``stopped_by``: "time_limit" | "max_grasps" | "max_iterations".
+- ``first_iteration``, ``first_s``: the iteration (1-based: concurrent point or random
+  candidate) and the planning time at which the first grasp was found (None / NaN when
+  none was); for every planner but the unfiltered ``random`` control that grasp is force
+  closure;
+- ``distinct``: with ``enough_grasps``, the distinct grasps found (harness.planners
+  .diversity, in the order found), else absent;
+- ``stopped_by``: "time_limit" | "max_grasps" | "max_iterations" | "enough_grasps".
+
+Each returned grasp carries the iteration at which it was found (GraspSet
+``found_iteration``, deterministic; grasps.csv column ``found_iteration``) and the planning
+time then (``found_s``, wall clock, not written to the deterministic tables).
 
 Determinism: with ``max_iterations`` (or ``max_grasps``) the result depends only on the
 Generator's state, never on machine speed, unless the time limit (a safety cap) cuts the
@@ -39,6 +51,7 @@ if TYPE_CHECKING:
 STOP_TIME = "time_limit"
 STOP_GRASPS = "max_grasps"
 STOP_ITERATIONS = "max_iterations"
+STOP_ENOUGH = "enough_grasps"
 
 # Building the GraspSet from the accumulator's buffers costs about this per grasp (the
 # GraspSet copies nothing that is already contiguous); the run stops that much before
@@ -138,10 +151,18 @@ class GraspAccumulator:
     With ``reservoir`` (a Generator) and ``max_grasps`` = N the accumulator never fills:
     it keeps a uniform random N of all distinct grasps offered (Vitter's Algorithm R,
     vectorised per batch), returned in generation order; ``total`` counts them all.
+
+    With ``enough`` = E (PlanConfig.enough_grasps) and a diversity ``tolerance`` it is
+    full once E distinct grasps (harness.planners.diversity, in the order offered) have
+    arrived: the batch that makes E keeps its grasps up to the one that does and no more,
+    and ``stop_iteration`` is that grasp's iteration, so the stop does not depend on how a
+    planner batches its candidates. Every row records the iteration it was offered at
+    (``add(..., iteration=)``) and the time since ``t0``.
     """
 
     def __init__(self, n_samples: int, max_grasps: int | None, points=None,
-                 normals=None, reservoir: np.random.Generator | None = None) -> None:
+                 normals=None, reservoir: np.random.Generator | None = None,
+                 enough: int | None = None, tolerance=None) -> None:
         if n_samples > 55000:  # n^4 must fit in int64
             raise PlannerError(f"{n_samples} surface samples are too many for the grasp "
                                "key; use at most 55000")
@@ -158,16 +179,33 @@ class GraspAccumulator:
         self._nrm = np.zeros((0, 4, 3))
         self._con = np.zeros((0, 3))
         self._gen = np.zeros(0, np.int64)  # generation index of each row
+        self._it = np.zeros(0, np.int64)   # iteration each row was found at
+        self._ts = np.zeros(0)             # seconds since t0 when it was found
         self._has_con = False
+        self.t0 = time.perf_counter()
+        self.first: tuple[int, float] | None = None  # (iteration, s) of the first grasp
+        self.enough = None if enough is None else int(enough)
+        self.tracker = None
+        if self.enough is not None:
+            from harness.planners.diversity import DistinctTracker
+            if tolerance is None:
+                raise PlannerError("enough_grasps needs the diversity tolerance")
+            self.tracker = DistinctTracker(tolerance)
+        self.stop_iteration: int | None = None
 
     def time_up(self, deadline: float) -> bool:
         """True once the deadline, less the time to build the GraspSet, has passed."""
         return time.perf_counter() + self.count * FINALIZE_S_PER_GRASP > deadline
 
     @property
+    def satisfied(self) -> bool:
+        """Whether ``enough`` distinct grasps have arrived (never without ``enough``)."""
+        return self.tracker is not None and self.tracker.count >= self.enough
+
+    @property
     def full(self) -> bool:
         return (self._reservoir is None and self.max_grasps is not None
-                and self.count >= self.max_grasps)
+                and self.count >= self.max_grasps) or self.satisfied
 
     def _reserve(self, extra: int) -> None:
         need = self.count + extra
@@ -179,16 +217,18 @@ class GraspAccumulator:
         cap = max(need, 2 * self._cap, INITIAL_CAPACITY)
         if self.max_grasps is not None:
             cap = min(cap, max(self.max_grasps, need))
-        for name in ("_idx", "_pts", "_nrm", "_con", "_gen"):
+        for name in ("_idx", "_pts", "_nrm", "_con", "_gen", "_it", "_ts"):
             old = getattr(self, name)
             buf = np.empty((cap,) + old.shape[1:], old.dtype)
             buf[: self.count] = old[: self.count]
             setattr(self, name, buf)
         self._cap = cap
 
-    def _write(self, rows, sel: np.ndarray, gen: np.ndarray, concurrent) -> None:
+    def _write(self, rows, sel: np.ndarray, gen: np.ndarray, concurrent, it, ts) -> None:
         self._idx[rows] = sel
         self._gen[rows] = gen
+        self._it[rows] = it
+        self._ts[rows] = ts
         if self._points is not None:
             self._pts[rows] = self._points[sel]
             self._nrm[rows] = self._normals[sel]
@@ -198,11 +238,15 @@ class GraspAccumulator:
         else:
             self._con[rows] = np.nan
 
-    def add(self, idx: np.ndarray, concurrent: np.ndarray | None = None) -> int:
-        """Add (B, 4) index rows (any order within a row); returns how many were new."""
+    def add(self, idx: np.ndarray, concurrent: np.ndarray | None = None,
+            iteration: int | np.ndarray = 0) -> int:
+        """Add (B, 4) index rows (any order within a row), found at ``iteration`` (one
+        number, or (B,) per row); returns how many were new."""
         if len(idx) == 0 or self.full:
             return 0
+        ts = time.perf_counter() - self.t0
         idx = np.sort(np.asarray(idx, dtype=np.int64), axis=1)
+        its = np.broadcast_to(np.asarray(iteration, dtype=np.int64), (len(idx),))
         keys = quad_keys(idx, self.n)
         # First occurrence within the batch, in generation order.
         _, first = np.unique(keys, return_index=True)
@@ -212,18 +256,28 @@ class GraspAccumulator:
         keep = first if not dup else first[~np.isin(keys[first], np.fromiter(dup, np.int64))]
         if self.max_grasps is not None and self._reservoir is None:
             keep = keep[: self.max_grasps - self.count]
+        if self.tracker is not None and len(keep):
+            # stop on the grasp that makes `enough` distinct ones, whatever the batching
+            self.tracker.offer(self._points[idx[keep]], self._normals[idx[keep]],
+                               limit=self.enough)
+            if self.tracker.stop_at is not None:
+                keep = keep[: self.tracker.stop_at + 1]
+                self.stop_iteration = int(its[keep[-1]])
         k = len(keep)
         if k == 0:
             return 0
+        if self.first is None:
+            self.first = (int(its[keep[0]]), ts)
         seen.update(keys[keep].tolist())
         sel = idx[keep]
+        it = its[keep]
         gen = self.total + np.arange(k)
         self.total += k
         room = k if self.max_grasps is None else min(k, self.max_grasps - self.count)
         if room > 0:
             self._reserve(room)
             self._write(slice(self.count, self.count + room), sel[:room], gen[:room],
-                        concurrent)
+                        concurrent, it[:room], ts)
             self.count += room
         if room < k:
             # Algorithm R: the grasp with generation index t replaces a uniform slot with
@@ -236,7 +290,8 @@ class GraspAccumulator:
                 slots = j[hit]
                 _, last = np.unique(slots[::-1], return_index=True)
                 take = hit[::-1][last]
-                self._write(j[take], sel[room:][take], t[take], concurrent)
+                self._write(j[take], sel[room:][take], t[take], concurrent,
+                            it[room:][take], ts)
         return k
 
     def _order(self) -> np.ndarray | slice:
@@ -254,6 +309,12 @@ class GraspAccumulator:
 
     def concurrent(self) -> np.ndarray | None:
         return self._con[self._order()] if self._has_con else None
+
+    def found_at(self) -> tuple[np.ndarray, np.ndarray]:
+        """(G,) iteration and (G,) seconds since t0 at which each collected grasp was
+        found."""
+        o = self._order()
+        return self._it[o], self._ts[o]
 
 
 class Planner(ABC):
@@ -289,24 +350,35 @@ class Planner(ABC):
         # stream untouched), so keeping N grasps never changes which points are sampled.
         spread = (cfg.max_grasps is not None and cfg.grasp_selection == "spread"
                   and self.spreads)
+        from harness.planners.diversity import Tolerance
         acc = GraspAccumulator(len(samples.points), cfg.max_grasps,
                                np.asarray(samples.points, float),
                                np.asarray(samples.normals, float),
-                               reservoir=rng.spawn(1)[0] if spread else None)
+                               reservoir=rng.spawn(1)[0] if spread else None,
+                               enough=cfg.enough_grasps,
+                               tolerance=Tolerance.for_object(obj.rho))
+        acc.t0 = t0
         stats = self._run(obj, samples, rng, deadline, acc)
         idx = acc.indices()
         con = acc.concurrent()
         pts, nrm = acc.contacts()
+        found_it, found_s = acc.found_at()
         stats = dict(stats)
         stats["found"] = len(idx)
-        stats["found_total"] = acc.total
+        stats["found_index_sets"] = acc.total
+        stats["first_iteration"] = None if acc.first is None else acc.first[0]
+        stats["first_s"] = math.nan if acc.first is None else acc.first[1]
+        if acc.tracker is not None:
+            stats["distinct"] = acc.tracker.count
         stats["time_s"] = time.perf_counter() - t0
         stats["prepare_s"] = prepare_s
-        if acc.full:
+        if acc.satisfied:
+            stats["stopped_by"] = STOP_ENOUGH
+        elif acc.full:
             stats["stopped_by"] = STOP_GRASPS
         stats.setdefault("stopped_by", STOP_TIME)
         return GraspSet(idx, pts, nrm, con, object=obj.name, strategy=self.strategy,
-                        seed=seed, stats=stats)
+                        seed=seed, stats=stats, found_iteration=found_it, found_s=found_s)
 
     def prepare(self, obj, samples):
         """Preprocessing outside the planning budget (stored as ``self._prepared``)."""
@@ -321,4 +393,6 @@ class Planner(ABC):
              acc: GraspAccumulator) -> dict:
         """Fill ``acc`` following ``self.config``; return counters (``candidates``,
         ``prefilter_passed``, ``stopped_by``, anything else useful). Stop at ``deadline``
-        (perf_counter), when ``acc.full`` or after ``config.max_iterations``."""
+        (perf_counter), when ``acc.full`` (max_grasps, or enough_grasps distinct grasps:
+        ``acc.stop_iteration`` is then the iteration of the last grasp kept) or after
+        ``config.max_iterations``; pass each grasp's iteration to ``acc.add``."""

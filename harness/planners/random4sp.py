@@ -114,19 +114,28 @@ class Random4SPPlanner(Planner):
                 s += len(cand)
                 drawn = len(cand)  # cost is per drawn candidate: what the batch size counts
                 t_batch = time.perf_counter()
-                stats["candidates"] += len(cand)
+                # each candidate's iteration: its 1-based number in the draw order
+                number = stats["candidates"] + 1 + np.arange(drawn)
                 keep = (borst_prefilter(nrm[cand], mu) if self.prefilter
-                        else np.ones(len(cand), bool))
-                cand = cand[keep]
-                stats["prefilter_passed"] += len(cand)
-                if len(cand) and not self.fc_test:  # the unfiltered control
-                    acc.add(cand)
-                elif len(cand):
-                    fc = force_closure(pts[cand], nrm[cand], com, rho, mu, cfg.cone_edges)
-                    stats["fc_tested"] += len(cand)
-                    stats["fc_passed"] += int(fc.sum())  # before de-duplication
-                    acc.add(cand[fc])
+                        else np.ones(drawn, bool))
+                fc = np.zeros(drawn, bool)
+                if keep.any() and not self.fc_test:  # the unfiltered control
+                    fc = keep
+                    acc.add(cand[keep], iteration=number[keep])
+                elif keep.any():
+                    fc[keep] = force_closure(pts[cand[keep]], nrm[cand[keep]], com, rho, mu,
+                                             cfg.cone_edges)
+                    acc.add(cand[fc], iteration=number[fc])
                     cost = max(cost, (time.perf_counter() - t_batch) / drawn)
+                # With enough_grasps the run ends on the candidate that made it: the
+                # counters stop there too, whatever the sub-batch sizes were.
+                used = drawn if acc.stop_iteration is None else \
+                    acc.stop_iteration - stats["candidates"]
+                stats["candidates"] += used
+                stats["prefilter_passed"] += int(keep[:used].sum())
+                if self.fc_test:
+                    stats["fc_tested"] += int(keep[:used].sum())
+                    stats["fc_passed"] += int(fc[:used].sum())  # before de-duplication
                 if acc.full:
                     break
                 if acc.time_up(deadline):

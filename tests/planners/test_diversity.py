@@ -1,4 +1,5 @@
-"""The same grasp and the distinct grasps of a set (harness.planners.diversity)."""
+"""The same grasp and the distinct grasps of a set (harness.planners.diversity), and the
+stop-when-enough budget (PlanConfig.enough_grasps) that counts them."""
 
 from __future__ import annotations
 
@@ -6,6 +7,7 @@ import numpy as np
 import pytest
 
 from harness.core.grasps import GraspSet
+from harness.planners import PlanConfig, plan_grasps
 from harness.planners.diversity import (
     ANGLE_TOL_DEG,
     DistinctTracker,
@@ -138,3 +140,58 @@ def test_coverage_is_the_fraction_of_samples_near_a_contact():
     s = np.array([[0, 0, 0], [0.01, 0, 0], [0.02, 0, 0], [0.1, 0, 0]], float)
     assert surface_coverage(s, np.array([[0.0, 0, 0]]), 0.01) == 0.5
     assert surface_coverage(s, np.zeros((0, 3)), 0.01) == 0.0
+
+
+def _plan(obj, samples, seed=1, **kw):
+    budget = {"max_iterations": 400 if kw.get("strategy") in ("random4sp", "random")
+              else 4, "max_grasps": 20000, "time_limit_s": None}
+    return plan_grasps(obj, samples, PlanConfig(**(budget | kw)), np.random.default_rng(seed))
+
+
+@pytest.fixture(scope="module")
+def box():
+    from harness.geometry.loading import load_object
+    obj = load_object("box")
+    return obj, obj.surface_samples(300, "even", seed=0)
+
+
+@pytest.mark.parametrize("strategy", ["near_cm", "medial_point", "random4sp", "random"])
+def test_enough_grasps_stops_on_the_distinct_grasp_that_makes_it(box, strategy):
+    obj, samples = box
+    gs = _plan(obj, samples, strategy=strategy, enough_grasps=24)
+    st = gs.stats
+    assert st["stopped_by"] == "enough_grasps" and st["distinct"] == 24
+    tol = Tolerance.for_object(obj.rho)
+    assert distinct_leaders(gs.points, gs.normals, tol, order="given").sum() == 24
+    # the last grasp is the 24th distinct one: nothing was kept after it
+    assert distinct_leaders(gs.points, gs.normals, tol, order="given")[-1]
+    # found_iteration: in the order found, within the iterations run
+    it = gs.found_iteration
+    assert (np.diff(it) >= 0).all() and it.min() >= 1 and it.max() == st["candidates"]
+    if strategy in ("random4sp", "random"):
+        assert st["candidates"] == it[-1]  # the run ended on that candidate
+    again = _plan(obj, samples, strategy=strategy, enough_grasps=24)
+    assert np.array_equal(again.indices, gs.indices)
+    assert np.array_equal(again.found_iteration, gs.found_iteration)
+
+
+def test_enough_grasps_does_not_depend_on_random4sps_batching(box):
+    """Random4SP's full-test batch sizes follow the clock; the stop must not."""
+    obj, samples = box
+    a = _plan(obj, samples, strategy="random4sp", enough_grasps=20, test_batch=1)
+    b = _plan(obj, samples, strategy="random4sp", enough_grasps=20, test_batch=64)
+    assert np.array_equal(a.indices, b.indices)
+    for k in ("candidates", "prefilter_passed", "fc_tested", "fc_passed"):
+        assert a.stats[k] == b.stats[k], k
+
+
+def test_concurrent_enough_spreads_over_the_points_and_costs_draws(box):
+    obj, samples = box
+    full = _plan(obj, samples, strategy="near_cm")
+    enough = _plan(obj, samples, strategy="near_cm", enough_grasps=24)
+    # every point of the budget contributed (its share of 24), not the first point alone
+    assert set(enough.found_iteration) == {1, 2, 3, 4}
+    assert len(enough) == 24 and full.stats["found_index_sets"] > 100 * len(enough)
+    assert enough.stats["prefilter_passed"] < full.stats["prefilter_passed"] / 10
+    # without enough_grasps: the first grasp is recorded too
+    assert full.stats["first_iteration"] == 1 and full.stats["first_s"] >= 0

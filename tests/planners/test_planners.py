@@ -341,7 +341,7 @@ def test_max_grasps_spreads_over_the_budget_by_default(objects):
     kept = plan(obj, s, "near_cm", 0.5, np.random.default_rng(3), max_grasps=40, **kw)
     again = plan(obj, s, "near_cm", 0.5, np.random.default_rng(3), max_grasps=40, **kw)
     assert len(full) > 400 and len(kept) == 40
-    assert kept.stats["found_total"] == full.stats["found"] == len(full)
+    assert kept.stats["found_index_sets"] == full.stats["found"] == len(full)
     assert kept.stats["candidates"] == full.stats["candidates"] == 12  # same points
     assert np.array_equal(kept.indices, again.indices)
     # a subset of the full run, in its generation order
@@ -409,7 +409,7 @@ def test_uncapped_count_equals_brute_force(name, n, point):
                                        cfg.span_margin)
     assert members >= 12, members  # a real enumeration, not a trivial one
     assert want > 50
-    assert len(gs) == gs.stats["found_total"] == want
+    assert len(gs) == gs.stats["found_index_sets"] == want
     assert gs.stats["spanning_estimate"] == want and gs.stats["points_sampled"] == 0
     assert gs.stats["members_capped"] == 0
 
