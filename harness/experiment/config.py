@@ -217,6 +217,12 @@ def _validate_across(cfg: ExperimentConfig) -> None:
     """Checks between fields of different stages (the protocol and the scene's hand,
     gravity and the answers in g, executions and their noise): here, before any task, so
     a contradiction is one error and not a failure of every task."""
+    enough, keep = cfg.plan.enough_grasps, cfg.planner.keep_grasps
+    if enough is not None and keep and enough < keep:
+        raise ConfigError(f"planner.enough_grasps = {enough} is below planner.keep_grasps = "
+                          f"{keep}: a task would stop with fewer candidates than it keeps; "
+                          f"use at least {keep} (the shipped configs: 4 x keep_grasps = "
+                          f"{4 * keep})")
     try:
         cfg.shake.check_scene(cfg.scene)
         cfg.shake.check_executions()

@@ -21,6 +21,7 @@ from harness.core.io import write_csv_atomic
 from harness.core.seeds import stable_key
 from harness.experiment.config import ExperimentConfig
 from harness.experiment.pipeline import TASK_COLUMNS
+from harness.experiment.plan_records import RECORD_COLUMNS
 from harness.experiment.runner import task_file_problem, task_paths
 from harness.experiment.tasks import Task
 from harness.planners import STOP_TIME
@@ -74,8 +75,8 @@ def merge_results(cfg: ExperimentConfig, out_dir: Path, tasks: list[Task],
             error_rows.append(base | {"error": m.get("error", "missing task files"),
                                       "traceback": m.get("traceback", "")})
         row = base | {k: m.get(k) for k in (
-            "status", "grasps", "candidates", "prefilter_passed", "found", "found_total",
-            "stopped_by",
+            "status", "grasps", "candidates", "prefilter_passed", "found",
+            "found_index_sets", *RECORD_COLUMNS, "stopped_by",
             "plan_s", "score_s", "shake_s", "total_s", "pid")}
         row["decomposition_warnings"] = "; ".join(m.get("decomposition_warnings") or ())
         timing_rows.append(row)

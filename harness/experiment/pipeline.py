@@ -174,6 +174,8 @@ def grasp_frame(gs, scores=None, *, seed: int | None = None, seed_key: str = "",
         df["seed"] = int(seed)
     at = list(df.columns).index("seed") + 1
     df.insert(at, "seed_key", seed_key)
+    # the planner iteration each grasp was found at (deterministic): the anytime curve
+    df["found_iteration"] = gs.found_iteration if len(gs) else pd.Series(dtype=np.int64)
     if mu_plan is not None:
         df["mu_plan"] = float(mu_plan)
     if surface is not None:
@@ -259,7 +261,10 @@ def run_task(cfg, task: Task, *, decomposition=None, lock_dir: str | Path | None
     gs = plan_stage(obj, samples, plan_cfg, ss["plan"])
     plan_s = time.perf_counter() - t
     found = len(gs)
+    returned = gs
     gs = keep_stage(gs, cfg.planner.keep_grasps, ss["keep"])
+    from harness.experiment.plan_records import plan_records
+    records = plan_records(obj, samples, returned, gs, plan_cfg, cfg.planner.keep_grasps)
     t = time.perf_counter()
     # l1_soft is told the simulated fingertips' torsion coefficient (an oracle fact, like
     # the oracle controller's model: docs/metrics.md, "Soft-finger metrics")
@@ -285,9 +290,10 @@ def run_task(cfg, task: Task, *, decomposition=None, lock_dir: str | Path | None
     info = {"grasps": len(gs), "trials": len(trials), "plan_s": plan_s, "score_s": score_s,
             "shake_s": shake_s, "candidates": st.get("candidates"),
             "prefilter_passed": st.get("prefilter_passed"), "found": found,
-            # distinct grasps the budget found before max_grasps kept a subset: the
-            # uncapped count a planning rate needs (found stops at the cap)
-            "found_total": st.get("found_index_sets", found),
+            # distinct sample-index 4-sets the budget found before max_grasps kept a
+            # subset (found stops at the cap); mostly near-duplicates for the concurrent
+            # planners, so the distinct counts are plan_records' (timings.csv)
+            "found_index_sets": st.get("found_index_sets", found), **records,
             "stopped_by": st.get("stopped_by"), "planner_time_s": st.get("time_s"),
             "decomposition_warnings": list(decomp_warnings)}
     return TaskResult(grasps, trials, info)

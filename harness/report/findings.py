@@ -93,7 +93,6 @@ def findings(g, nums: dict) -> dict:
     out: dict = {"metric": {k: nums["best_predictor"][k] for k in
                             ("end_to_end|fc_only", "settled|fc_only")}}
     rows = nums["strategies"]
-    by = {r["strategy"]: r for r in rows}
 
     def held(w, x):
         return (w @ x) / w.sum(1)
@@ -119,6 +118,20 @@ def findings(g, nums: dict) -> dict:
             x = en[(g["strategy"] == s).to_numpy()]
             return x[np.isfinite(x)]
         out["eps"] = _strategy_answer(eps, ev, median_w, "eps-diff") | {"column": ecol}
+    out["rate"] = _rate_answer(rows)
+    if "best" in out["rate"]:
+        out["rate"]["basis"] = "index_sets"
+    distinct = [r for r in rows if r.get("distinct_fc_per_s") is not None]
+    if distinct and len(distinct) == sum(1 for r in rows if r["fc_per_s"] is not None):
+        out["speed"] = _distinct_answer(distinct)
+    out["losses"] = nums["losses"]
+    return out
+
+
+def _rate_answer(rows: list[dict]) -> dict:
+    """The fastest strategy by the sample-index 4-sets per second (fc_per_s; the only
+    figure of a folder before timings.csv distinct_fc) against the runner-up."""
+    by = {r["strategy"]: r for r in rows}
     rate = _best_two([(r["strategy"], r["fc_per_s"], r["fc_per_s_ci"]) for r in rows])
     ans = {"best": rate[0][0], "value": rate[0][1], "ci": rate[0][2],
            "rate_kind": by[rate[0][0]]["rate_kind"]} if rate else {}
@@ -134,9 +147,29 @@ def findings(g, nums: dict) -> dict:
                           "undecided: no CI (a rate's CI resamples tasks; this needs two or "
                           "more per strategy)" if lo_a is None or hi_b is None else
                           "ahead" if lo_a > hi_b else "not distinguishable")
-    out["rate"] = ans
-    out["losses"] = nums["losses"]
-    return out
+    return ans
+
+
+def _distinct_answer(rows: list[dict]) -> dict:
+    """The fastest strategy by distinct FC grasps per second (timings.csv distinct_fc ÷
+    plan_s, CIs resampling tasks) against the runner-up: ahead when the CIs do not
+    overlap; undecided without CIs or when the runner-up's count is a lower bound (its
+    returned grasps a max_grasps subset)."""
+    best = _best_two([(r["strategy"], r["distinct_fc_per_s"], r["distinct_fc_per_s_ci"])
+                      for r in rows])
+    by = {r["strategy"]: r for r in rows}
+    ans = {"best": best[0][0], "value": best[0][1], "ci": best[0][2]}
+    if len(best) == 2:
+        second = by[best[1][0]]
+        lo_a, hi_b = best[0][2][0], best[1][2][1]
+        ans |= {"runner_up": best[1][0], "runner_up_value": best[1][1],
+                "runner_up_ci": best[1][2],
+                "verdict": "undecided: the runner-up's distinct count is a lower bound "
+                "(max_grasps kept a subset)" if second.get("tasks_subset") else
+                "undecided: no CI (it resamples tasks; this needs two or more per "
+                "strategy)" if lo_a is None or hi_b is None else
+                "ahead" if lo_a > hi_b else "not distinguishable"}
+    return ans
 
 
 def _strategy_answer(best2, values, stat, tag: str) -> dict:

@@ -13,10 +13,16 @@ SENTENCES = {
     "metric_none": "- **Metric**: no answer among force-closure grasps",
     "hold": "- **Hold**: ",
     "eps": "- **ε**: ",
-    "speed": "- **Speed**: distinct FC grasps per second of planning",
-    "speed_uncapped": "found_total counts every distinct grasp the budget found",
+    "speed": "- **Speed**: distinct FC grasps per second of planning (distinct_fc",
+    "speed_enough": "stopped by enough_grasps = ",
+    "speed_subset": "their distinct count is a lower bound",
+    "speed_index_sets": "Counted as sample-index 4-sets instead",
+    "speed_old": "- **Speed**: FC sample-index 4-sets per second of planning",
+    "speed_uncapped": "counts every sample-index 4-set the budget found",
     "speed_capped": "`found` stops at max_grasps = ",
     "speed_cap_unknown": "planner.max_grasps in config.toml is not a grasp count",
+    "first_fc": "- **First FC grasp**: ",
+    "anytime": "- **Anytime**: ",
     "lost": "- **Lost before the disturbance**: ",
     "lost_empty_tasks": "tasks that found no grasp: ",
     "lost_all_found": "every task found grasps",
@@ -101,43 +107,130 @@ def _strategy_findings(f: dict, nums: dict) -> list[str]:
              f"the object's median {lab} over its FC grasps, so objects of different ε "
              f"scales pool): median {num_text(e['value'])} {ci_text(e['ci'])}")
         L.append(t + _runner_up_text(e) + ".")
-    r = f.get("rate") or {}
-    if "best" in r:
-        cap = nums.get("max_grasps")
-        parts = []
-        for row in sorted(nums["strategies"], key=lambda x: -(x["fc_per_s"] or -1)):
-            if row["fc_per_s"] is None:
-                continue
-            ge = "≥ " if row["rate_kind"] == "lower bound" else ""
-            txt = f"{row['strategy']} {ge}{rate_text(row['fc_per_s'])}/s"
-            if row["tasks_capped"]:
-                txt += f" ({row['tasks_capped']} of {row['tasks']} tasks at the cap)"
-            parts.append(txt)
-        exact = [x for x in nums["strategies"] if x["fc_per_s_uncapped"] is not None]
-        best_exact = max(exact, key=lambda x: x["fc_per_s_uncapped"]) if exact else None
-        exact_all = all(x["rate_kind"] == "exact" for x in nums["strategies"]
-                        if x["fc_per_s"] is not None)
-        basis = "found_total" if exact_all else "found"
-        t = ("- **Speed**: distinct FC grasps per second of planning "
-             f"({basis} × FC ratio ÷ plan_s, timings.csv"
-             + ("; found_total counts every distinct grasp the budget found, so the "
-                "max_grasps cap does not bound it" if exact_all else "") + "): "
-             + ", ".join(parts) + f". **{r['best']}** is the "
-             f"fastest" + (f"; against {r['runner_up']}: {r['verdict']}"
-                          if "runner_up" in r else ""))
-        if any(x["tasks_capped"] for x in nums["strategies"]):
-            t += (f". `found` stops at max_grasps = {cap} and timings.csv does not record "
-                  "how many distinct grasps the budget found (the planner's found_total), "
-                  "so a capped rate is a lower bound: it measures the cap and the clock")
-            if best_exact is not None:
-                t += (f"; the fastest rate not bounded by the cap (tasks below it) is "
-                      f"{best_exact['strategy']}'s {rate_text(best_exact['fc_per_s_uncapped'])}/s")
-        elif cap is None and nums.get("max_grasps_state") == "not a count":
-            # (unset is no cap at all: found is then every grasp the budget found)
-            t += (". (planner.max_grasps in config.toml is not a grasp count, so whether a "
-                  "task hit the cap is unknown; a capped rate would be a lower bound)")
-        L.append(t + ".")
+    if f.get("speed"):
+        L.append(_distinct_speed(f["speed"], nums))
+    elif "best" in (f.get("rate") or {}):
+        L.append(_index_set_speed(f["rate"], nums))
+    L += _when_findings(nums)
     return L
+
+
+def _rates(rows: list[dict], key: str, lower_bound) -> str:
+    """"a 1,234/s, b ≥ 56/s, ..." of the rows' ``key``, fastest first."""
+    parts = []
+    for row in sorted(rows, key=lambda x: -(x[key] or -1)):
+        if row[key] is None:
+            continue
+        parts.append(f"{row['strategy']} {'≥ ' if lower_bound(row) else ''}"
+                     f"{rate_text(row[key])}/s")
+    return ", ".join(parts)
+
+
+def _distinct_speed(sp: dict, nums: dict) -> str:
+    """The Speed line of a folder with timings.csv distinct_fc."""
+    rows = nums["strategies"]
+    parts = []
+    for row in sorted(rows, key=lambda x: -(x["distinct_fc_per_s"] or -1)):
+        if row["distinct_fc_per_s"] is None:
+            continue
+        ge = "≥ " if row.get("tasks_subset") else ""
+        parts.append(f"{row['strategy']} {ge}{rate_text(row['distinct_fc_per_s'])}/s "
+                     f"{ci_text(row['distinct_fc_per_s_ci'], ',.0f')}")
+    t = ("- **Speed**: distinct FC grasps per second of planning (distinct_fc ÷ plan_s, "
+         "timings.csv; two grasps are the same when their contacts match one to one within "
+         "max(5 mm, 0.05 ρ) and 15°; 95 % CIs resample tasks): " + ", ".join(parts)
+         + f". **{sp['best']}** is the fastest"
+         + (f"; against {sp['runner_up']}: {sp['verdict']}" if "runner_up" in sp else ""))
+    enough = sum(r.get("tasks_enough", 0) for r in rows)
+    if enough:
+        n = nums.get("enough_grasps")
+        t += (f". {enough} of {sum(r['tasks'] for r in rows)} tasks were "
+              f"stopped by enough_grasps = {n if n is not None else 'n/a'} on that distinct "
+              "FC candidate, so a rate is about that number ÷ the time to find it")
+    subset = sum(r.get("tasks_subset", 0) for r in rows)
+    if subset:
+        t += (f". ≥: max_grasps kept a uniform subset of what {subset} tasks found, so "
+              "their distinct count is a lower bound")
+    t += (". Counted as sample-index 4-sets instead (found_index_sets × FC ratio ÷ "
+          "plan_s, the figure before: every positively spanning 4-subset of a concurrent "
+          "point's members counts, most sharing three of four contacts): "
+          + _rates(rows, "fc_per_s", lambda r: r["rate_kind"] == "lower bound"))
+    return t + "."
+
+
+def _index_set_speed(r: dict, nums: dict) -> str:
+    """The Speed line of an older folder (no timings.csv distinct_fc): the sample-index
+    4-sets per second, which is all it recorded."""
+    cap = nums.get("max_grasps")
+    rows = nums["strategies"]
+    parts = []
+    for row in sorted(rows, key=lambda x: -(x["fc_per_s"] or -1)):
+        if row["fc_per_s"] is None:
+            continue
+        ge = "≥ " if row["rate_kind"] == "lower bound" else ""
+        txt = f"{row['strategy']} {ge}{rate_text(row['fc_per_s'])}/s"
+        if row["tasks_capped"]:
+            txt += f" ({row['tasks_capped']} of {row['tasks']} tasks at the cap)"
+        parts.append(txt)
+    exact = [x for x in rows if x["fc_per_s_uncapped"] is not None]
+    best_exact = max(exact, key=lambda x: x["fc_per_s_uncapped"]) if exact else None
+    exact_all = all(x["rate_kind"] == "exact" for x in rows if x["fc_per_s"] is not None)
+    col = next((x["index_set_column"] for x in rows if x.get("index_set_column")), None)
+    basis = col if exact_all and col else "found"
+    t = ("- **Speed**: FC sample-index 4-sets per second of planning "
+         f"({basis} × FC ratio ÷ plan_s, timings.csv"
+         + (f"; {basis} counts every sample-index 4-set the budget found, so the "
+            "max_grasps cap does not bound it" if exact_all and col else "")
+         + "; this folder has no distinct count, timings.csv distinct_fc, so a concurrent "
+         "point's 4-subsets that share three of four contacts count as different grasps): "
+         + ", ".join(parts) + f". **{r['best']}** is the "
+         f"fastest" + (f"; against {r['runner_up']}: {r['verdict']}"
+                      if "runner_up" in r else ""))
+    if any(x["tasks_capped"] for x in rows):
+        t += (f". `found` stops at max_grasps = {cap} and timings.csv does not record "
+              "how many index sets the budget found (the planner's found_index_sets), "
+              "so a capped rate is a lower bound: it measures the cap and the clock")
+        if best_exact is not None:
+            t += (f"; the fastest rate not bounded by the cap (tasks below it) is "
+                  f"{best_exact['strategy']}'s {rate_text(best_exact['fc_per_s_uncapped'])}/s")
+    elif cap is None and nums.get("max_grasps_state") == "not a count":
+        # (unset is no cap at all: found is then every grasp the budget found)
+        t += (". (planner.max_grasps in config.toml is not a grasp count, so whether a "
+              "task hit the cap is unknown; a capped rate would be a lower bound)")
+    return t + "."
+
+
+def _when_findings(nums: dict) -> list[str]:
+    """The first FC grasp per strategy and the anytime curve's ends (absent in a folder
+    without their columns)."""
+    L = []
+    pf = nums.get("plan_figures") or {}
+    have = {s: p for s, p in pf.items() if p.get("first_fc_s") is not None}
+    if have:
+        parts = [f"{s} {1000 * p['first_fc_s']:.1f} ms "
+                 f"[{_ms(p['first_fc_s_ci'][0])}, {_ms(p['first_fc_s_ci'][1])}] (iteration "
+                 f"{num_text(p['first_fc_iteration'], '.0f')})"
+                 for s, p in sorted(have.items(), key=lambda kv: kv[1]["first_fc_s"])]
+        L.append("- **First FC grasp**: median planning time to the first force-closure "
+                 "grasp found (timings.csv first_fc_s, 95 % CI resampling tasks; the "
+                 "iteration is a concurrent point or a random candidate): "
+                 + ", ".join(parts) + ".")
+    at = nums.get("anytime") or {}
+    if at.get("strategies"):
+        fr = at["fractions"]
+        lab = metric_label(at["column"])
+        parts = [f"{s} " + " → ".join(f"{num_text(v, '.2f')}" for v in a["best"])
+                 + f" (full budget {ci_text(a['best_ci'][-1], '.2f')})"
+                 for s, a in at["strategies"].items()]
+        L.append(f"- **Anytime**: the best kept grasp's {lab}, normalised per object, at "
+                 + ", ".join(f"{f:g}" for f in fr) + " of each strategy's iteration "
+                 "budget (mean over tasks; grasps.csv found_iteration, one seeded run): "
+                 + "; ".join(parts) + ".")
+    return L
+
+
+def _ms(x) -> str:
+    return "n/a" if x is None else f"{1000 * x:.1f}"
 
 
 def _loss_findings(lo: dict, nums: dict) -> list[str]:

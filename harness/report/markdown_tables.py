@@ -224,27 +224,36 @@ def strategy_section(nums: dict) -> list[str]:
     out = ["## Strategies compared", "",
            "found = grasps the planner returned (timings.csv), at most max_grasps = "
            f"{cap} per task; scored = the uniform random subset scored and shaken "
-           "(planner.keep_grasps); FC ratio over the scored grasps; **FC/s = found × FC "
-           "ratio / planning wall time** (timings.csv plan_s, summed over tasks; "
-           "wall-clock, varies run to run; 95 % CI resampling tasks), with found_total "
-           "(distinct grasps the budget found before the cap kept a subset) in place of "
-           "found where timings.csv has it; in an older folder, **≥ where a task hit "
-           "max_grasps** (a lower bound); "
+           "(planner.keep_grasps); FC ratio over the scored grasps; **distinct FC/s = "
+           "distinct FC grasps among those returned (timings.csv distinct_fc: two grasps "
+           "are the same when their contacts match one to one within max(5 mm, 0.05 ρ) and "
+           "15°, docs/planners.md) / planning wall time** (timings.csv plan_s, summed over "
+           "tasks; wall-clock, varies run to run; 95 % CI resampling tasks); index-set "
+           "FC/s = the figure before it: sample-index 4-sets found (found_index_sets, "
+           "found_total in older folders; found where neither is recorded) × FC ratio / "
+           "plan_s, which counts every positively spanning 4-subset of a concurrent "
+           "point's members, most sharing three of four contacts; **≥ where a task hit "
+           "max_grasps** in a folder without that count (a lower bound); "
            "FC/s below cap = the same over the tasks below max_grasps (exact); distinct "
            "contacts = distinct surface samples used by the scored grasps (at most 4 × "
            "scored); ε median [q25, q75] of the raw ε (objects pooled) and ε norm. = ε / "
            "the object's median FC ε (objects comparable). Hold rates with 95 % "
            "cluster-bootstrap CIs (resampling grasps); held-all = fraction of grasps held "
            "in every disturbance.", "",
-           "| strategy | tasks | found | capped tasks | scored | FC ratio | FC/s | FC/s below "
+           "| strategy | tasks | found | capped tasks | scored | FC ratio | distinct FC | "
+           "distinct FC/s [95 % CI] | index-set FC/s | FC/s below "
            "cap | distinct contacts | ε median [q25, q75] | ε norm. median [95 % CI] | "
            "settled | hold rate e2e | hold rate settled | held-all e2e | held-all settled |",
-           "|---" * 16 + "|"]
+           "|---" * 18 + "|"]
     for r in nums["strategies"]:
         ge = "≥ " if r.get("rate_kind") == "lower bound" else ""
+        d = r.get("distinct_fc")
         out.append(
             f"| {r['strategy']} | {r['tasks']} | {r['found']} | {r['tasks_capped']} | "
-            f"{r['grasps']} | {num_text(r['fc_ratio'])} | {ge}{num_text(r['fc_per_s'], '.1f')} "
+            f"{r['grasps']} | {num_text(r['fc_ratio'])} | {'n/a' if d is None else d} | "
+            f"{num_text(r.get('distinct_fc_per_s'), '.1f')} "
+            f"{ci_text(r.get('distinct_fc_per_s_ci') or [None, None], '.0f')} | "
+            f"{ge}{num_text(r['fc_per_s'], '.1f')} "
             f"{ci_text(r['fc_per_s_ci'], '.0f')} | {num_text(r['fc_per_s_uncapped'], '.1f')} | "
             f"{r['distinct_contacts']} | "
             f"{num_text(r['eps_l1_median'], '.4f')} [{num_text(r['eps_l1_q25'], '.4f')}, "
@@ -253,4 +262,56 @@ def strategy_section(nums: dict) -> list[str]:
             f"{num_text(r['hold_rate'])} {ci_text(r['hold_rate_ci'])} | "
             f"{num_text(r['hold_rate_settled'])} {ci_text(r['hold_rate_settled_ci'])} | "
             f"{num_text(r['held_all_ratio'])} | {num_text(r['held_all_ratio_settled'])} |")
-    return out + ["", "Per object × strategy × mu: summary.csv.", ""]
+    return out + [""] + plan_figure_table(nums) + ["Per object × strategy × mu: "
+                                                   "summary.csv.", ""]
+
+
+def _ms(x) -> str:
+    return "n/a" if x is None else f"{1000 * x:.1f}"
+
+
+def plan_figure_table(nums: dict) -> list[str]:
+    """When the grasps come, per strategy: the first FC grasp, the K-th distinct one,
+    coverage of the kept grasps and the anytime curve ([] in a folder without them)."""
+    pf, at = nums.get("plan_figures") or {}, nums.get("anytime") or {}
+    if not pf and not at:
+        return []
+    fr = at.get("fractions") or []
+    lab = metric_label(at.get("column")) if at else "ε"
+    head = " | ".join(f"best {lab} norm. at {f:g} of the budget" for f in fr)
+    out = ["When the grasps come (timings.csv, harness.report.anytime): first FC = "
+           "planning time (ms) and iteration (concurrent point or random candidate) of "
+           "the first force-closure grasp found, median over tasks [95 % CI]; K distinct = "
+           "the same for the K-th distinct FC grasp (K = keep_grasps; tasks that reached "
+           "it); coverage = fraction of the surface samples within 0.2 ρ of a kept "
+           "contact, mean over tasks [95 % CI]; the anytime curve: the best kept grasp's "
+           f"{lab}, normalised per object, among those found within the given fraction of "
+           "the strategy's iteration budget (grasps.csv found_iteration; 0 before the "
+           "first), mean over tasks [95 % CI].", "",
+           "| strategy | first FC, ms | first FC, iteration | K distinct, ms | reached K | "
+           f"coverage | {head} |" if fr else
+           "| strategy | first FC, ms | first FC, iteration | K distinct, ms | reached K | "
+           "coverage |",
+           "|---" * (6 + len(fr)) + "|"]
+    for s in dict.fromkeys(list(pf) + list(at.get("strategies") or {})):
+        p, a = pf.get(s) or {}, (at.get("strategies") or {}).get(s) or {}
+        ci = p.get("first_fc_s_ci") or [None, None]
+        kci = p.get("k_distinct_s_ci") or [None, None]
+        cells = [f"{_ms(p.get('first_fc_s'))} [{_ms(ci[0])}, {_ms(ci[1])}]",
+                 num_text(p.get("first_fc_iteration"), ".0f"),
+                 f"{_ms(p.get('k_distinct_s'))} [{_ms(kci[0])}, {_ms(kci[1])}]",
+                 f"{p.get('tasks_reaching_k', 'n/a')} of {p.get('tasks', 'n/a')} "
+                 f"(K {p.get('k', 'n/a')})",
+                 f"{num_text(p.get('coverage'))} "
+                 f"{ci_text(p.get('coverage_ci') or [None, None])}"]
+        for i in range(len(fr)):
+            if a:
+                cells.append(f"{num_text(a['best'][i], '.2f')} "
+                             f"{ci_text(a['best_ci'][i], '.2f')} (it. {a['iterations'][i]})")
+            else:
+                cells.append("n/a")
+        out.append(f"| {s} | " + " | ".join(cells) + " |")
+    if not at:
+        out += ["", "The anytime curve is not recorded: grasps.csv has no found_iteration "
+                "(a sweep before issue 29)."]
+    return out + [""]

@@ -15,6 +15,7 @@ import ast
 import numpy as np
 
 from harness.core.stats import spearman
+from harness.report.anytime import anytime_numbers, first_grasp_numbers
 from harness.report.breaking import (
     best_break_predictor,
     break_predictor_rows,
@@ -45,15 +46,24 @@ def strategy_numbers(g, tables: dict) -> dict:
     """The strategy table, with the config's max_grasps (None when unset or not a count)
     and which: ``max_grasps_state`` "set", "unset" (no key: a sweep without a cap writes
     its None as a comment) or "not a count" (a value that is no positive integer; the
-    report refuses a folder whose config.toml is missing or not TOML)."""
+    report refuses a folder whose config.toml is missing or not TOML); the config's
+    enough_grasps; per strategy the time to the first FC grasp, to K distinct ones and the
+    coverage (``plan_figures``) and the anytime curve (``anytime``:
+    harness.report.anytime)."""
     cfg = tables.get("config") or {}
     planner = cfg.get("planner") if isinstance(cfg.get("planner"), dict) else {}
     raw = planner.get("max_grasps")
     ok = isinstance(raw, int) and not isinstance(raw, bool) and raw > 0
     max_grasps = int(raw) if ok else None
     state = "set" if ok else ("unset" if raw is None else "not a count")
+    enough = planner.get("enough_grasps")
+    tm = tables["timings"]
     return {"max_grasps": max_grasps, "max_grasps_state": state,
-            "strategies": strategy_rows(g, tables["timings"], max_grasps)}
+            "enough_grasps": enough if isinstance(enough, int)
+            and not isinstance(enough, bool) else None,
+            "strategies": strategy_rows(g, tm, max_grasps),
+            "plan_figures": first_grasp_numbers(tm),
+            "anytime": anytime_numbers(g, tm, planner)}
 
 
 def counts(tables: dict, g) -> dict:

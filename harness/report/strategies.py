@@ -1,5 +1,6 @@
-"""The strategies compared: planning yield and speed (FC grasps per second), contact
-spread, normalised ε and hold, one row per strategy."""
+"""The strategies compared: planning yield and speed (distinct FC grasps per second, and
+the sample-index 4-sets per second the report gave before), contact spread, normalised ε
+and hold, one row per strategy."""
 
 from __future__ import annotations
 
@@ -48,11 +49,15 @@ def strategy_rows(g, tm, max_grasps: int | None = None) -> list[dict]:
     ``found``: grasps the planner returned (timings.csv); ``fc_ratio``: fraction of the
     scored grasps (a uniform random subset of those found, planner.keep_grasps) that are
     force closure; ``fc_per_s`` = found x fc_ratio / planning wall time (timings.csv
-    ``plan_s``, summed over tasks). The rate uses timings.csv ``found_total`` (distinct
-    grasps the budget found, before ``max_grasps`` kept a uniform subset) where the sweep
-    recorded it: then it is exact. Older folders have only ``found``, capped at
-    ``max_grasps``: where a task hit the cap (``tasks_capped``) the rate is a lower bound
-    (``rate_kind``), and ``fc_per_s_uncapped`` is the exact rate over the tasks below it.
+    ``plan_s``, summed over tasks). The rate uses timings.csv ``found_index_sets``
+    (``found_total`` in older folders: the sample-index 4-sets the budget found, before
+    ``max_grasps`` kept a uniform subset) where the sweep recorded it: then it is exact,
+    and it counts every positively spanning 4-subset of a concurrent point's members,
+    most sharing three of four contacts. ``distinct_fc_per_s`` is the figure that counts
+    grasps as distinct only beyond the tolerance (:func:`_distinct_rate`). Older folders
+    have only ``found``, capped at ``max_grasps``: where a task hit the cap
+    (``tasks_capped``) the rate is a lower bound (``rate_kind``), and
+    ``fc_per_s_uncapped`` is the exact rate over the tasks below it.
     ``fc_per_s_ci``: 95 % bootstrap CI, tasks resampled.
     ``distinct_contacts``: distinct surface samples (task, sample index s0..s3; or task,
     contact point where the index is missing) used by the scored grasps. ``eps_norm_*``:
@@ -73,10 +78,21 @@ def strategy_rows(g, tm, max_grasps: int | None = None) -> list[dict]:
     return rows
 
 
+# timings.csv's count of the sample-index 4-sets the budget found: its name since issue
+# 29, and the one before (an older folder still reports).
+INDEX_SET_COLUMNS = ("found_index_sets", "found_total")
+
+
+def index_set_column(ts) -> str | None:
+    """The timings column counting the sample-index 4-sets found, if any."""
+    return next((c for c in INDEX_SET_COLUMNS if c in ts), None)
+
+
 def _planning_numbers(s: str, gs, ts, max_grasps: int | None) -> dict:
     """Yield and speed of strategy ``s`` (its scored grasps ``gs``, its tasks' timings
     ``ts``): found, FC ratio, FC grasps per second with its CI, and whether the rate is
-    exact or a lower bound (:func:`strategy_rows`)."""
+    exact or a lower bound (:func:`strategy_rows`), and the distinct FC rate
+    (:func:`_distinct_rate`)."""
     plan = as_float(ts["plan_s"]).to_numpy() if "plan_s" in ts else np.zeros(0)
     plan_s = float(np.nansum(plan))
     found_t = as_float(ts["found"]).to_numpy() if "found" in ts and len(ts) \
@@ -86,12 +102,12 @@ def _planning_numbers(s: str, gs, ts, max_grasps: int | None) -> dict:
     fc_found = found * fc_ratio
     capped = (found_t >= max_grasps) if max_grasps and len(found_t) else \
         np.zeros(len(found_t), bool)
-    total_t = as_float(ts["found_total"]).to_numpy() if "found_total" in ts \
-        and len(ts) else np.zeros(0)
+    col = index_set_column(ts)
+    total_t = as_float(ts[col]).to_numpy() if col and len(ts) else np.zeros(0)
     exact = bool(len(total_t)) and bool(np.isfinite(total_t).all())
     if exact:
-        # distinct grasps the budget found before max_grasps kept a subset (timings.csv
-        # found_total, newer sweeps): the rate is exact, not bounded by the cap
+        # the index sets the budget found before max_grasps kept a subset (timings.csv
+        # found_index_sets, found_total before): the rate is not bounded by the cap
         found_t, capped = total_t, np.zeros(len(total_t), bool)
         fc_found = float(total_t.sum()) * fc_ratio
     rate_ci, uncapped = _rate_ci(s, plan, found_t, fc_ratio, capped)
@@ -104,7 +120,46 @@ def _planning_numbers(s: str, gs, ts, max_grasps: int | None) -> dict:
             "fc_per_s_ci": rate_ci, "tasks_capped": int(capped.sum()),
             "rate_kind": "exact" if exact or (max_grasps and not capped.any()) else
             ("lower bound" if capped.any() else "unknown cap"),
-            "fc_per_s_uncapped": uncapped}
+            "fc_per_s_uncapped": uncapped, "index_set_column": col} | _distinct_rate(s, ts)
+
+
+def _distinct_rate(s: str, ts) -> dict:
+    """Distinct FC grasps per second of planning: timings.csv ``distinct_fc`` (distinct
+    under harness.planners.diversity's tolerance, FC, among the grasps returned) summed
+    over strategy ``s``'s tasks ÷ their ``plan_s``, with a 95 % bootstrap CI resampling
+    tasks (the repetitions and objects); None where timings.csv predates the column.
+    ``tasks_enough``: tasks the enough_grasps budget stopped; ``tasks_subset``: tasks
+    whose returned grasps were a uniform subset (max_grasps) of the index sets found, so
+    that their distinct count is a lower bound."""
+    out = {"distinct_fc": None, "distinct_fc_per_s": None,
+           "distinct_fc_per_s_ci": [None, None], "tasks_subset": 0,
+           "tasks_enough": int((ts["stopped_by"].astype(str) == "enough_grasps").sum())
+           if "stopped_by" in ts and len(ts) else 0}
+    if "distinct_fc" not in ts or not len(ts):
+        return out
+    d = as_float(ts["distinct_fc"]).to_numpy()
+    plan = as_float(ts["plan_s"]).to_numpy() if "plan_s" in ts else np.full(len(ts), np.nan)
+    ok = np.isfinite(d) & np.isfinite(plan)
+    if not ok.any():
+        return out
+    # where max_grasps kept a uniform subset of what a task found, its distinct count is
+    # of that subset: a lower bound of the distinct grasps the budget found
+    col = index_set_column(ts)
+    if col:
+        found = as_float(ts["found"]).to_numpy() if "found" in ts else np.full(len(ts), 0.0)
+        out["tasks_subset"] = int((found < as_float(ts[col]).to_numpy())[ok].sum())
+    d, plan = d[ok], plan[ok]
+    out["distinct_fc"] = int(d.sum())
+    if plan.sum() > 0:
+        out["distinct_fc_per_s"] = num(d.sum() / plan.sum())
+    if len(d) >= 2 and plan.sum() > 0:
+        w = resample_counts(len(d), seeded_rng(f"distinct-rate|{s}"))
+        with np.errstate(invalid="ignore", divide="ignore"):
+            r = (w @ d) / (w @ plan)
+        r = r[np.isfinite(r)]
+        if len(r):
+            out["distinct_fc_per_s_ci"] = [num(q) for q in np.quantile(r, [0.025, 0.975])]
+    return out
 
 
 def _rate_ci(s: str, plan, found_t, fc_ratio: float, capped) -> tuple[list, float | None]:
@@ -138,7 +193,7 @@ def _eps_numbers(s: str, gs, ecol: str | None, en: np.ndarray) -> dict:
             "eps_l1_q25": num(np.quantile(eps, 0.25)) if len(eps) else None,
             "eps_l1_q75": num(np.quantile(eps, 0.75)) if len(eps) else None,
             "eps_norm_median": num(np.median(en)) if len(en) else None,
-            "eps_norm_ci": _median_ci(en, f"eps-norm|{s}")}
+            "eps_norm_ci": median_ci(en, f"eps-norm|{s}")}
 
 
 def _hold_numbers(s: str, gs) -> dict:
@@ -157,7 +212,7 @@ def _hold_numbers(s: str, gs) -> dict:
     return row
 
 
-def _median_ci(x: np.ndarray, tag: str) -> list:
+def median_ci(x: np.ndarray, tag: str) -> list:
     """95 % percentile bootstrap CI of the median of ``x`` ([None, None] below 2 values)."""
     if len(x) < 2:
         return [None, None]

@@ -63,6 +63,8 @@ CASES = [
      ["planner.iterations.near_cm", "not a strategy of this sweep", "uniform, random4sp"]),
     ("", ("max_iterations = 10", "max_iterations = 10\nkeep_grasps = -3"),
      ["planner.keep_grasps", "out of range"]),
+    ("", ("max_iterations = 10", "max_iterations = 10\nkeep_grasps = 12\nenough_grasps = 8"),
+     ["planner.enough_grasps = 8 is below planner.keep_grasps = 12", "4 x keep_grasps = 48"]),
     ("", ('executor = "local"', ""), []),  # placeholder replaced below
 ]
 CASES[-1] = ("", ('name = "cfgtest"', 'name = "cfgtest"\nexecutor = "spark"'),

@@ -82,15 +82,59 @@ def _case_lost_tasks(folder, rng):
     g.to_csv(folder / "grasps.csv", index=False)
 
 
+def _distinct_folder(folder, rng, subset=False):
+    """A folder as a sweep after issue 29 writes it: timings.csv with the distinct counts,
+    the first-FC and K-distinct records and the coverage (two repetitions per strategy,
+    so the rates have CIs), grasps.csv with found_iteration, enough_grasps = 48 set."""
+    _synthetic(folder, rng, n=60)
+    cfg = folder / "config.toml"
+    cfg.write_text(cfg.read_text().replace("max_iterations = 3",
+                                           "max_iterations = 3\nenough_grasps = 48"))
+    g = pd.read_csv(folder / "grasps.csv")
+    g["found_iteration"] = rng.integers(1, 4, size=len(g))
+    g.to_csv(folder / "grasps.csv", index=False)
+    rows = []
+    for s, cand, speed in (("uniform", 3, 0.01), ("random4sp", 150, 0.2)):
+        for r in (0, 1):
+            rows.append({"task_id": f"box__{s}__mu0.5__r{r:03d}", "object": "box",
+                         "strategy": s, "mu": 0.5, "repetition": r, "status": "ok",
+                         "grasps": 30, "candidates": cand, "found": 48,
+                         "found_index_sets": 5000 if subset and s == "uniform" else 48,
+                         "distinct_fc": 48 - r, "first_fc_iteration": 1 + 2 * r,
+                         "first_fc_s": speed / 50 * (1 + r), "distinct_k": 12,
+                         "k_distinct_iteration": 2 + r, "k_distinct_s": speed / 4,
+                         "coverage": 0.3 + 0.1 * r, "stopped_by": "enough_grasps",
+                         "plan_s": speed * (1 + 0.2 * r), "decomposition_warnings": "[]"})
+    pd.DataFrame(rows).to_csv(folder / "timings.csv", index=False)
+
+
+def _case_distinct(folder, rng):
+    _distinct_folder(folder, rng)
+
+
+def _case_distinct_subset(folder, rng):
+    """max_grasps kept a uniform subset of what uniform's tasks found."""
+    _distinct_folder(folder, rng, subset=True)
+
+
 # case -> (sentences it must say, sentences it must not say)
+OLD_FOLDER = {"speed", "speed_enough", "speed_subset", "speed_index_sets", "first_fc",
+              "anytime"}  # none of these in a folder from before issue 29
 CASES = {
-    _case_base: ({"metric", "metric_conditional", "hold", "eps", "speed", "speed_uncapped",
-                  "lost", "lost_all_found", "lost_failed_tasks", "lost_never_settled",
-                  "lost_geometry", "not_computed"},
+    _case_base: ({"metric", "metric_conditional", "hold", "eps", "speed_old",
+                  "speed_uncapped", "lost", "lost_all_found", "lost_failed_tasks",
+                  "lost_never_settled", "lost_geometry", "not_computed"},
                  {"metric_none", "speed_capped", "speed_cap_unknown", "lost_empty_tasks",
-                  "lost_all_settled"}),
-    _case_capped: ({"speed", "speed_capped"}, {"speed_uncapped", "speed_cap_unknown"}),
-    _case_cap_not_a_count: ({"speed", "speed_cap_unknown"}, {"speed_capped", "speed_uncapped"}),
+                  "lost_all_settled"} | OLD_FOLDER),
+    _case_capped: ({"speed_old", "speed_capped"},
+                   {"speed_uncapped", "speed_cap_unknown"} | OLD_FOLDER),
+    _case_cap_not_a_count: ({"speed_old", "speed_cap_unknown"},
+                            {"speed_capped", "speed_uncapped"} | OLD_FOLDER),
+    _case_distinct: ({"speed", "speed_enough", "speed_index_sets", "first_fc", "anytime"},
+                     {"speed_old", "speed_subset", "speed_uncapped", "speed_capped",
+                      "speed_cap_unknown"}),
+    _case_distinct_subset: ({"speed", "speed_subset", "speed_index_sets"},
+                            {"speed_old", "speed_capped"}),
     _case_one_class: ({"metric_none", "lost_all_settled"},
                       {"metric", "metric_conditional", "lost_never_settled"}),
     _case_lost_tasks: ({"lost_empty_tasks", "lost_failed_tasks", "lost_geometry"},
@@ -113,6 +157,14 @@ def test_each_case_says_its_sentences_and_no_other(case, tmp_path, rng):
         assert "geometry_mismatch 1" in text
     if case is _case_base:
         assert "failed tasks: none" in text
+    if case is _case_distinct:
+        # uniform: 95 distinct in 0.022 s of planning; random4sp 95 in 0.44 s
+        assert "uniform 4,318/s" in text and "random4sp 216/s" in text, text
+        assert "**uniform** is the fastest; against random4sp: ahead" in text
+        assert "4 of 4 tasks were stopped by enough_grasps = 48" in text
+    if case is _case_distinct_subset:
+        assert "uniform ≥ 4,318/s" in text
+        assert "against random4sp: ahead" in text  # the runner-up is exact
 
 
 def test_every_sentence_kind_has_a_case_and_its_phrase_is_in_the_code():

@@ -174,6 +174,48 @@ def test_two_processes_and_dask_give_identical_tables(baseline):
 
 
 @pytest.mark.slow
+def test_stop_when_enough_gives_identical_tables_on_every_run_and_worker_count(tmp_path):
+    """enough_grasps (a budget on distinct FC grasps, not a clock): two runs and two worker
+    counts give byte-identical tables, every task stops on it, and the anytime curve
+    (grasps.csv found_iteration) is reproducible and never falls."""
+    import pandas as pd
+    text = TINY.format(out=tmp_path / "results", objects='"box"').replace(
+        "max_grasps = 3", "max_grasps = 1000\nkeep_grasps = 2\nenough_grasps = 8")
+    (tmp_path / "enough.toml").write_text(text)
+    cfg = load_config(tmp_path / "enough.toml")
+    assert cfg.plan.enough_grasps == 8
+    runs = [run_sweep(cfg, out_dir=tmp_path / d, workers=w, progress=False)
+            for d, w in (("a", 1), ("b", 1), ("c", 2))]
+    assert all(r.failed == 0 for r in runs)
+    ref = _tables(runs[0].out_dir)
+    for r in runs[1:]:
+        assert [t for t in TABLES if _tables(r.out_dir)[t] != ref[t]] == [], r.out_dir
+    tm = pd.read_csv(runs[0].out_dir / "timings.csv")
+    # a task stops on its 8th distinct FC grasp, or on the iteration budget short of it
+    # (uniform's 3 points: a point outside the cones of the box gives nothing)
+    enough = tm["stopped_by"] == "enough_grasps"
+    assert enough.sum() >= 3 and set(tm["stopped_by"]) <= {"enough_grasps", "max_iterations"}
+    assert (tm.loc[enough, "distinct_fc"] == 8).all() and (tm["distinct_fc"] <= 8).all()
+    assert (tm["found"] == tm["found_index_sets"]).all() and (tm["found"] <= 8).all()
+    for c in ("first_fc_iteration", "k_distinct_iteration", "coverage"):
+        assert tm[c].notna().all(), c
+    # the deterministic records agree across runs (the seconds are the clock's)
+    for r in runs[1:]:
+        other = pd.read_csv(r.out_dir / "timings.csv")
+        for c in ("candidates", "distinct_fc", "first_fc_iteration",
+                  "k_distinct_iteration", "coverage"):
+            assert other[c].tolist() == tm[c].tolist(), c
+    curves = []
+    for r in runs:
+        write_report(r.out_dir)
+        curves.append(json.loads((r.out_dir / "report.json").read_text())["anytime"])
+    assert curves[0] == curves[1] == curves[2]
+    for s, a in curves[0]["strategies"].items():
+        assert np.all(np.diff(a["best"]) >= 0), (s, a["best"])
+        assert a["iterations"][-1] == cfg.plan_config(s, 0.5).max_iterations
+
+
+@pytest.mark.slow
 def test_sigkill_mid_run_then_resume_gives_identical_tables(baseline):
     cfg, res, tmp = baseline
     out = tmp / "killed"
