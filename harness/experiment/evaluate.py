@@ -23,6 +23,7 @@ from typing import Any
 
 from harness.core import defaults
 from harness.core.errors import ConfigError
+from harness.planners.config import ENOUGH_MULTIPLE
 from harness.planners.strategies import ALL as ALL_STRATEGIES
 from harness.planners.strategies import REGISTRY, family
 
@@ -138,6 +139,10 @@ def raw_config(objects: list[str], scale: float, opts: EvaluateOptions) -> dict[
             "iterations": {s: 400 for s in opts.strategies
                            if s in REGISTRY and family(s) == "random"},
             "max_grasps": 20000, "keep_grasps": opts.keep_grasps,
+            # stop when enough (docs/planners.md): ENOUGH_MULTIPLE x keep_grasps distinct
+            # FC candidates, each concurrent point's share drawn instead of enumerating
+            # hundreds of thousands of 4-subsets to keep keep_grasps of them
+            "enough_grasps": ENOUGH_MULTIPLE * opts.keep_grasps,
         },
         "friction": {"mu": list(opts.mu)},
         "metrics": {"metrics": metrics},

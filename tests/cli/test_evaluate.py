@@ -41,6 +41,8 @@ def test_evaluate_defaults_plan_on_the_collision_surface():
     assert raw["planner"]["surface"] == "collision"
     assert raw["objects"]["scale"] == 0.001
     assert set(raw["planner"]["strategies"]) >= {"near_cm", "medial_point", "random4sp"}
+    # stop when enough: 4 x keep_grasps distinct FC candidates per task
+    assert raw["planner"]["enough_grasps"] == 4 * raw["planner"]["keep_grasps"] == 64
 
 
 @pytest.mark.slow
@@ -58,6 +60,7 @@ def test_evaluate_a_concave_mesh_in_millimetres(tmp_path, capsys):
     cfg = tomllib.loads((out / "config.toml").read_text())
     assert cfg["objects"]["scale"] == 0.001
     assert cfg["planner"]["surface"] == "collision"
+    assert cfg["planner"]["enough_grasps"] == 16  # 4 x --grasps 4
     g = pd.read_csv(out / "grasps.csv")
     assert set(g["strategy"]) == {"near_cm", "random4sp", "random"}
     assert len(g) == 12
