@@ -144,9 +144,10 @@ def _distinct_speed(sp: dict, nums: dict) -> str:
     enough = sum(r.get("tasks_enough", 0) for r in rows)
     if enough:
         n = nums.get("enough_grasps")
+        n = n if n is not None else "n/a"
         t += (f". {enough} of {sum(r['tasks'] for r in rows)} tasks were "
-              f"stopped by enough_grasps = {n if n is not None else 'n/a'} on that distinct "
-              "FC candidate, so a rate is about that number ÷ the time to find it")
+              f"stopped by enough_grasps = {n} (on their {n}th distinct FC grasp), so "
+              f"their rate is {n} ÷ the time to find that many")
     subset = sum(r.get("tasks_subset", 0) for r in rows)
     if subset:
         t += (f". ≥: max_grasps kept a uniform subset of what {subset} tasks found, so "
@@ -220,7 +221,8 @@ def _when_findings(nums: dict) -> list[str]:
         fr = at["fractions"]
         lab = metric_label(at["column"])
         parts = [f"{s} " + " → ".join(f"{num_text(v, '.2f')}" for v in a["best"])
-                 + f" (full budget {ci_text(a['best_ci'][-1], '.2f')})"
+                 + (f" (full budget {ci_text(a['best_ci'][-1], '.2f')})"
+                    if a["best_ci"][-1][0] is not None else "")
                  for s, a in at["strategies"].items()]
         L.append(f"- **Anytime**: the best kept grasp's {lab}, normalised per object, at "
                  + ", ".join(f"{f:g}" for f in fr) + " of each strategy's iteration "
