@@ -66,12 +66,12 @@ def test_flags_and_choices_are_enforced():
 
 
 def test_an_optional_field_takes_none_and_a_stage_raises_its_own_error():
-    """time_limit_s, max_iterations, max_grasps, max_members, grasps_per_point and
-    surface may be None (the declaration says so, and the docs' "or none"); the planner's
-    range errors are PlanConfigError, as before."""
+    """time_limit_s, max_iterations, max_grasps, enough_grasps, max_members,
+    grasps_per_point and surface may be None (the declaration says so, and the docs' "or
+    none"); the planner's range errors are PlanConfigError, as before."""
     optional = {f.name for f, p in declared(PlanConfig) if p.optional}
     assert optional == {"surface", "time_limit_s", "max_iterations", "max_grasps",
-                        "max_members", "grasps_per_point"}
+                        "enough_grasps", "max_members", "grasps_per_point"}
     assert PlanConfig(time_limit_s=None, max_iterations=3).time_limit_s is None
     for f, p in declared(PlanConfig):
         assert p.range_text().endswith(" or none") == p.optional, f.name
