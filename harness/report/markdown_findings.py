@@ -182,8 +182,9 @@ def _index_set_speed(r: dict, nums: dict) -> str:
          f"({basis} × FC ratio ÷ plan_s, timings.csv"
          + (f"; {basis} counts every sample-index 4-set the budget found, so the "
             "max_grasps cap does not bound it" if exact_all and col else "")
-         + "; this folder has no distinct count, timings.csv distinct_fc, so a concurrent "
-         "point's 4-subsets that share three of four contacts count as different grasps): "
+         + "; this folder predates timings.csv distinct_fc and the enough_grasps budget, so "
+         "the rate is over every 4-subset the budget enumerated, most of a concurrent "
+         "point's sharing three of four contacts): "
          + ", ".join(parts) + f". **{r['best']}** is the "
          f"fastest" + (f"; against {r['runner_up']}: {r['verdict']}"
                       if "runner_up" in r else ""))
