@@ -1,0 +1,252 @@
+"""A hand spec: which bodies of an MJCF hand are its four fingertips, their pad points and
+pad normals, its finger joint groups, its palm and wrist mount, and which finger may take
+which contact (docs/hands.md). One ``Hand`` per registry entry; a user's own hand is a
+small TOML file next to its XML, read by :func:`load_hand_spec`.
+
+No MuJoCo here: the spec is plain data, checked against the model when the model is
+built (harness.sim.hands.model).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from harness.core.errors import ConfigError
+
+N_FINGERS = 4
+ROLES = ("finger", "thumb")
+# "thumb": one thumb opposes the other three, which keep their row order (either way
+# round); "any": every finger may take every contact (24 assignments).
+OPPOSITIONS = ("thumb", "any")
+WRISTS = ("free",)
+_HAND_KEYS = {"name", "summary", "mjcf", "palm_body", "mount_body", "wrist", "opposition",
+              "finger"}
+_FINGER_KEYS = {"name", "role", "body", "pad_site", "pad_pos", "pad_normal", "pad_geoms",
+                "joints", "start"}
+
+
+@dataclass(frozen=True)
+class Finger:
+    """One fingertip: ``body`` carries its pad; ``pad_site`` is the pad point with its z
+    axis the outward pad normal (created from ``pad_pos`` / ``pad_normal``, body frame, m,
+    when the MJCF has no such site); ``pad_geoms`` are the geoms that may touch the object
+    (everything else of the hand is a link); ``joints`` its joint group (proximal first);
+    ``start``: the joints' values the IK starts from (rad; None: mid-range)."""
+
+    name: str
+    role: str
+    body: str
+    pad_site: str
+    pad_pos: tuple[float, float, float] | None = None
+    pad_normal: tuple[float, float, float] | None = None
+    pad_geoms: tuple[str, ...] = ()
+    joints: tuple[str, ...] = ()
+    start: tuple[float, ...] | None = None
+
+
+@dataclass(frozen=True)
+class Hand:
+    """A hand: ``mjcf`` None is the free fingertips (four servoed spheres that reach every
+    contact set, so no inverse kinematics is needed: every grasp is reachable with zero
+    residual, contact k on finger k). ``mount_body`` is the body given the free 6-DoF wrist
+    (``wrist = "free"``, the only mount so far); ``palm_body`` is the palm. ``source``: the
+    TOML file the spec was read from (None for a built-in)."""
+
+    name: str
+    summary: str
+    fingers: tuple[Finger, ...]
+    mjcf: Path | None = None
+    palm_body: str = ""
+    mount_body: str = ""
+    wrist: str = "free"
+    opposition: str = "thumb"
+    source: Path | None = None
+
+    @property
+    def articulated(self) -> bool:
+        """Whether the hand has a model (and its grasps need inverse kinematics)."""
+        return self.mjcf is not None
+
+    @property
+    def finger_names(self) -> tuple[str, ...]:
+        return tuple(f.name for f in self.fingers)
+
+    @property
+    def joints(self) -> tuple[str, ...]:
+        """Every finger joint, finger by finger (the joint vector's order)."""
+        return tuple(j for f in self.fingers for j in f.joints)
+
+    def assignments(self, points) -> list[tuple[int, ...]]:
+        """The finger-to-contact assignments this hand's opposition allows for a grasp's
+        four contact ``points`` (4, 3): tuples ``a`` with ``a[k]`` the finger on contact k.
+
+        ``any``: all 24 permutations. ``thumb``: the thumb on each contact in turn, the
+        other fingers on the remaining three in their row order, forwards and backwards
+        along the principal axis of those three points (a finger row does not cross
+        itself): 8 assignments, or 4 x 6 when the three points have no principal axis
+        (all within 1 um of their centroid).
+        """
+        if self.opposition == "any" or not self.articulated:
+            return list(itertools.permutations(range(N_FINGERS)))
+        thumb = next(i for i, f in enumerate(self.fingers) if f.role == "thumb")
+        row = [i for i in range(N_FINGERS) if i != thumb]
+        p = np.asarray(points, dtype=float)
+        out: list[tuple[int, ...]] = []
+        for t in range(N_FINGERS):
+            rest = [k for k in range(N_FINGERS) if k != t]
+            q = p[rest] - p[rest].mean(axis=0)
+            if np.max(np.linalg.norm(q, axis=1)) < 1e-6:
+                orders = list(itertools.permutations(rest))
+            else:
+                axis = np.linalg.svd(q)[2][0]
+                s = q @ axis
+                # ties broken by the contact index, so the order is deterministic
+                along = sorted(rest, key=lambda k: (round(float(s[rest.index(k)]), 12), k))
+                orders = [tuple(along), tuple(reversed(along))]
+            for order in orders:
+                a = [0] * N_FINGERS
+                a[t] = thumb
+                for k, f in zip(order, row, strict=True):
+                    a[k] = f
+                if tuple(a) not in out:
+                    out.append(tuple(a))
+        return out
+
+
+def fingertips_hand() -> Hand:
+    """Today's hand: four free servoed spheres (harness.sim.scene), no model."""
+    return Hand(name="fingertips",
+                summary="four free-floating servoed spheres (the scene of harness.sim.scene)",
+                fingers=tuple(Finger(name=f"tip{i}", role="finger", body=f"finger{i}",
+                                     pad_site="") for i in range(N_FINGERS)),
+                opposition="any")
+
+
+def _vec3(raw, where: str, unit: bool = False) -> tuple[float, float, float]:
+    try:
+        v = tuple(float(x) for x in raw)
+    except (TypeError, ValueError):
+        v = ()
+    if len(v) != 3 or not all(math.isfinite(x) for x in v):
+        raise ConfigError(f"{where} = {raw!r}: give three numbers, e.g. [0.0, 0.0, 1.0]")
+    if unit:
+        n = math.sqrt(sum(x * x for x in v))
+        if n < 1e-9:
+            raise ConfigError(f"{where} = {raw!r} is the zero vector; give the outward pad "
+                              "normal in the body frame")
+        v = tuple(x / n for x in v)
+    return v  # type: ignore[return-value]
+
+
+def _names(raw, where: str, allow_empty: bool = False) -> tuple[str, ...]:
+    if not isinstance(raw, list) or not all(isinstance(x, str) and x for x in raw) \
+            or (not raw and not allow_empty):
+        raise ConfigError(f"{where} = {raw!r}: give a list of names, e.g. [\"if_tip\"]")
+    return tuple(raw)
+
+
+def _string(raw: dict, key: str, where: str, default: str | None = None) -> str:
+    v = raw.get(key, default)
+    if not isinstance(v, str) or not v:
+        raise ConfigError(f"{where}: {key} = {v!r} must be a non-empty string")
+    return v
+
+
+def _finger(raw, k: int, where: str) -> Finger:
+    here = f"{where}: [[finger]] #{k + 1}"
+    if not isinstance(raw, dict):
+        raise ConfigError(f"{here} is not a table")
+    unknown = sorted(set(raw) - _FINGER_KEYS)
+    if unknown:
+        raise ConfigError(f"{here}: unknown key(s) {', '.join(unknown)}; a finger has "
+                          f"{', '.join(sorted(_FINGER_KEYS))}")
+    name = _string(raw, "name", here)
+    here = f"{where}: finger {name!r}"
+    role = raw.get("role", "finger")
+    if role not in ROLES:
+        raise ConfigError(f"{here}: role = {role!r}; allowed {', '.join(ROLES)}")
+    has_pos, has_normal = "pad_pos" in raw, "pad_normal" in raw
+    if has_pos != has_normal:
+        raise ConfigError(f"{here}: give pad_pos and pad_normal together (or neither, when "
+                          "the MJCF has the pad site)")
+    start = raw.get("start")
+    joints = _names(raw.get("joints"), f"{here}: joints")
+    if start is not None:
+        try:
+            start = tuple(float(x) for x in start)
+        except (TypeError, ValueError):
+            start = ()
+        if len(start) != len(joints) or not all(math.isfinite(x) for x in start):
+            raise ConfigError(f"{here}: start must give one number (rad) per joint "
+                              f"({len(joints)})")
+    return Finger(
+        name=name, role=role, body=_string(raw, "body", here),
+        pad_site=_string(raw, "pad_site", here, default=f"{name}_pad"),
+        pad_pos=_vec3(raw["pad_pos"], f"{here}: pad_pos") if has_pos else None,
+        pad_normal=_vec3(raw["pad_normal"], f"{here}: pad_normal", unit=True)
+        if has_normal else None,
+        pad_geoms=_names(raw.get("pad_geoms", []), f"{here}: pad_geoms", allow_empty=True),
+        joints=joints, start=start)
+
+
+def hand_from_dict(raw: dict, base_dir: Path, source: Path | None = None) -> Hand:
+    """A Hand from the tables of a hand spec (``mjcf`` relative to ``base_dir``)."""
+    where = str(source) if source is not None else "hand spec"
+    unknown = sorted(set(raw) - _HAND_KEYS)
+    if unknown:
+        raise ConfigError(f"{where}: unknown key(s) {', '.join(unknown)}; a hand spec has "
+                          f"{', '.join(sorted(_HAND_KEYS))} (docs/hands.md)")
+    name = _string(raw, "name", where)
+    mjcf = Path(_string(raw, "mjcf", where)).expanduser()
+    mjcf = mjcf if mjcf.is_absolute() else base_dir / mjcf
+    if not mjcf.is_file():
+        raise ConfigError(f"{where}: mjcf = {raw['mjcf']!r}: {mjcf} does not exist; give the "
+                          "hand's MJCF file, relative to the spec")
+    tables = raw.get("finger")
+    if not isinstance(tables, list) or len(tables) != N_FINGERS:
+        raise ConfigError(f"{where}: needs exactly {N_FINGERS} [[finger]] tables (one per "
+                          f"contact), got {len(tables) if isinstance(tables, list) else 0}")
+    fingers = tuple(_finger(t, k, where) for k, t in enumerate(tables))
+    for key, values in (("name", [f.name for f in fingers]),
+                        ("body", [f.body for f in fingers]),
+                        ("pad_site", [f.pad_site for f in fingers])):
+        if len(set(values)) != len(values):
+            raise ConfigError(f"{where}: two fingers share the {key} {values}")
+    joints = [j for f in fingers for j in f.joints]
+    if len(set(joints)) != len(joints):
+        raise ConfigError(f"{where}: a joint belongs to two fingers: {joints}")
+    opposition = raw.get("opposition", "thumb")
+    if opposition not in OPPOSITIONS:
+        raise ConfigError(f"{where}: opposition = {opposition!r}; allowed "
+                          f"{', '.join(OPPOSITIONS)}")
+    thumbs = [f.name for f in fingers if f.role == "thumb"]
+    if opposition == "thumb" and len(thumbs) != 1:
+        raise ConfigError(f"{where}: opposition = \"thumb\" needs exactly one finger with "
+                          f"role = \"thumb\", got {thumbs or 'none'}")
+    wrist = raw.get("wrist", "free")
+    if wrist not in WRISTS:
+        raise ConfigError(f"{where}: wrist = {wrist!r}; allowed {', '.join(WRISTS)}")
+    palm = _string(raw, "palm_body", where)
+    return Hand(name=name, summary=str(raw.get("summary", "")), fingers=fingers, mjcf=mjcf,
+                palm_body=palm, mount_body=_string(raw, "mount_body", where, default=palm),
+                wrist=wrist, opposition=opposition, source=source)
+
+
+def load_hand_spec(path: str | Path) -> Hand:
+    """The Hand of a TOML hand spec (docs/hands.md; models/hands/leap/hand.toml is the
+    worked example). Errors name the file, the key and the fix."""
+    p = Path(path).expanduser()
+    if not p.is_file():
+        raise ConfigError(f"hand spec {p} does not exist; give a TOML hand spec "
+                          "(docs/hands.md) or a hand's name")
+    try:
+        raw = tomllib.loads(p.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+        raise ConfigError(f"cannot read hand spec {p}: {exc}") from exc
+    return hand_from_dict(raw, p.resolve().parent, source=p)

@@ -1,0 +1,164 @@
+"""The hand registry, the TOML hand spec, and the shipped LEAP model (licence, source,
+packaging, the collision model as SOURCE.md describes it)."""
+
+from __future__ import annotations
+
+import fnmatch
+import re
+import shutil
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from harness.core.errors import ConfigError
+from harness.sim.hands import REGISTRY, get_hand, load_hand_spec, spec_path
+
+REPO = Path(__file__).resolve().parents[2]
+HANDS_DIR = REPO / "models" / "hands"
+LEAP = HANDS_DIR / "leap"
+
+
+def test_registry_entries_and_their_specs():
+    assert list(REGISTRY) == ["fingertips", "leap"]
+    tips = get_hand("fingertips")
+    assert not tips.articulated and len(tips.fingers) == 4
+    assert len(tips.assignments(np.zeros((4, 3)))) == 24  # every contact set: no IK
+    leap = get_hand("leap")
+    assert leap.articulated and leap.mjcf == LEAP / "right_hand.xml"
+    assert spec_path("leap") == LEAP / "hand.toml"
+    assert leap.finger_names == ("if", "mf", "rf", "th") and len(leap.joints) == 16
+    assert [f.role for f in leap.fingers] == ["finger", "finger", "finger", "thumb"]
+
+
+def test_unknown_hand_names_the_registry_and_suggests():
+    with pytest.raises(ConfigError) as info:
+        get_hand("laep")
+    text = str(info.value)
+    assert "did you mean 'leap'" in text
+    for name in REGISTRY:
+        assert name in text
+
+
+def test_thumb_opposition_keeps_the_row_order():
+    """Thumb on each contact, the three fingers in row order along their contacts'
+    principal axis, both ways: 8 assignments, and never a crossed row."""
+    leap = get_hand("leap")
+    pts = np.array([[0.03, 0.05, 0], [0, 0.05, 0], [-0.03, 0.05, 0], [0, -0.05, 0]])
+    got = leap.assignments(pts)
+    assert len(got) == 8 and len(set(got)) == 8
+    assert (0, 1, 2, 3) in got and (2, 1, 0, 3) in got  # if mf rf / rf mf if, thumb on 3
+    assert (1, 0, 2, 3) not in got                       # mf between if and rf: crossed
+    for a in got:
+        assert sorted(a) == [0, 1, 2, 3]
+
+
+def test_every_hand_folder_has_its_licence_source_and_spec():
+    """A shipped hand brings its licence verbatim, where every file came from (SOURCE.md
+    names each one) and its spec; the registry's spec is the folder's."""
+    folders = sorted(p for p in HANDS_DIR.iterdir() if p.is_dir())
+    assert folders == [LEAP]
+    for folder in folders:
+        for name in ("LICENSE", "SOURCE.md", "hand.toml"):
+            assert (folder / name).is_file(), f"{folder.name}/{name} is missing"
+        source = (folder / "SOURCE.md").read_text(encoding="utf-8")
+        for f in folder.rglob("*"):
+            if f.is_file() and "__pycache__" not in f.parts:
+                rel = f.relative_to(folder).as_posix()
+                assert rel == "SOURCE.md" or f"`{rel}`" in source, f"SOURCE.md misses {rel}"
+    licence = (LEAP / "LICENSE").read_text(encoding="utf-8")
+    assert licence.startswith("Copyright 2023 Ananye Agarwal\n\nPermission is hereby granted")
+    assert "MIT" in (LEAP / "SOURCE.md").read_text(encoding="utf-8")
+
+
+def test_the_hand_files_are_installed_with_the_package():
+    """Every file under models/hands/ is matched by a [tool.setuptools.data-files] entry
+    that installs it under share/grasp-harness/models/<the same folder>, where
+    harness.geometry.models looks for a non-editable install's models."""
+    data = tomllib.loads((REPO / "pyproject.toml").read_text(encoding="utf-8"))
+    entries = data["tool"]["setuptools"]["data-files"]
+    missing = []
+    for f in sorted(HANDS_DIR.rglob("*")):
+        if not f.is_file() or "__pycache__" in f.parts:
+            continue
+        rel = f.relative_to(REPO).as_posix()
+        target = "share/grasp-harness/" + f.parent.relative_to(REPO).as_posix()
+        if not any(fnmatch.fnmatch(rel, g) for g in entries.get(target, [])):
+            missing.append(rel)
+    assert not missing, f"not installed by pyproject.toml's data-files: {missing}"
+
+
+def test_shipped_model_is_the_collision_model_source_md_describes():
+    import mujoco
+    m = mujoco.MjModel.from_xml_path(str(LEAP / "right_hand.xml"))
+    assert (m.nbody, m.njnt, m.nu, m.nexclude, m.nmesh) == (18, 16, 16, 18, 2)
+    kinds = [int(t) for t in m.geom_type]
+    assert kinds.count(int(mujoco.mjtGeom.mjGEOM_BOX)) == 67
+    assert kinds.count(int(mujoco.mjtGeom.mjGEOM_MESH)) == 4
+    assert np.all((m.geom_contype | m.geom_conaffinity) != 0)  # no visual geom left
+    assert abs(m.body_mass.sum() - 0.746) < 1e-9
+    text = (LEAP / "right_hand.xml").read_text(encoding="utf-8")
+    assert "_visual" not in text.replace('class="visual"', "")
+    assert len(re.findall(r'<site name="\w\w_pad"', text)) == 4
+    size = sum(p.stat().st_size for p in LEAP.rglob("*") if p.is_file())
+    assert size < 64 * 1024
+
+
+def test_pad_sites_agree_with_the_spec():
+    from harness.sim.hands.model import build_hand_model
+    hm = build_hand_model(get_hand("leap"))
+    m = hm.model
+    assert m.nq == 23 and m.nv == 22  # free wrist + 16 finger joints
+    for f, s in zip(get_hand("leap").fingers, hm.pad_sites, strict=True):
+        np.testing.assert_allclose(m.site_pos[s], f.pad_pos, atol=1e-12)
+    assert len(hm.link_geoms) == 67 and all(len(p) == 1 for p in hm.pad_geoms)
+
+
+def _copy_leap(tmp_path: Path, text: str | None = None) -> Path:
+    folder = tmp_path / "myhand"
+    shutil.copytree(LEAP, folder)
+    if text is not None:
+        (folder / "hand.toml").write_text(text, encoding="utf-8")
+    return folder / "hand.toml"
+
+
+def test_a_users_spec_next_to_its_xml_loads_by_path(tmp_path):
+    """The worked example of docs/hands.md: a spec beside an MJCF without pad sites (the
+    menagerie's own file) makes the sites from pad_pos / pad_normal."""
+    from harness.sim.hands.model import build_hand_model
+    spec = _copy_leap(tmp_path)
+    xml = spec.parent / "right_hand.xml"
+    xml.write_text(re.sub(r'\n[ \t]*<site name="\w\w_pad"[^>]*/>', "",
+                          xml.read_text(encoding="utf-8")), encoding="utf-8")
+    text = spec.read_text(encoding="utf-8").replace('name = "leap"', 'name = "mine"')
+    spec.write_text(text, encoding="utf-8")
+    hand = get_hand(str(spec))
+    assert hand.name == "mine" and hand.source == spec
+    hm = build_hand_model(hand)
+    ref = build_hand_model(get_hand("leap"))
+    np.testing.assert_allclose(hm.model.site_pos[hm.pad_sites],
+                               ref.model.site_pos[ref.pad_sites], atol=1e-12)
+    np.testing.assert_allclose(hm.model.site_quat[hm.pad_sites],
+                               ref.model.site_quat[ref.pad_sites], atol=1e-9)
+
+
+@pytest.mark.parametrize("edit, match", [
+    (lambda t: t.replace('palm_body = "palm"', 'palm_body = "palmm"'), "no body 'palmm'"),
+    (lambda t: t.replace('mjcf = "right_hand.xml"', 'mjcf = "nope.xml"'), "does not exist"),
+    (lambda t: t.replace('role = "thumb"', 'role = "finger"'), "exactly one finger"),
+    (lambda t: t.replace("pad_pos = [-0.0113, -0.036, 0.0145]",
+                         "pad_pos = [-0.0113, -0.030, 0.0145]", 1), "make them agree"),
+    (lambda t: t.replace('joints = ["if_mcp", "if_rot", "if_pip", "if_dip"]',
+                         'joints = ["if_mcp", "if_rot", "if_pip"]').replace(
+        "start = [0.8, 0.0, 0.6, 0.4]", "start = [0.8, 0.0, 0.6]", 1), "belong to no finger"),
+    (lambda t: t.replace("start = [0.8, 0.0, 0.6, 0.4]", "start = [0.8, 0.0]", 1),
+     "one number \\(rad\\) per joint"),
+    (lambda t: t.replace("\n[[finger]]", "\ncolour = 1\n[[finger]]", 1), "unknown key"),
+])
+def test_bad_specs_are_one_line_errors_naming_the_fix(tmp_path, edit, match):
+    from harness.sim.hands.model import build_hand_model
+    text = edit((LEAP / "hand.toml").read_text(encoding="utf-8"))
+    spec = _copy_leap(tmp_path, text)
+    with pytest.raises(ConfigError, match=match):
+        build_hand_model(load_hand_spec(spec))
