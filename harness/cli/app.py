@@ -24,8 +24,8 @@ import signal
 import sys
 
 # Order = order in --help.
-SUBCOMMANDS = ("evaluate", "objects", "score", "plan", "shake", "scene", "run", "report",
-               "common-grasp")
+SUBCOMMANDS = ("evaluate", "objects", "score", "plan", "shake", "reach", "scene", "run",
+               "report", "common-grasp")
 # Commands that have a new name: one line naming it, not argparse's list of choices.
 RENAMED = {"common": "common-grasp"}
 

@@ -41,9 +41,9 @@ def add_flags(parser, owners, skip=frozenset(), defaults=None) -> None:
             args = typing.get_args(hint)
             unit = f"{p.unit}; " if p.unit else ""
             default = defaults.get(f.name, default_text(f.default))
+            key = f"; [{section}] {f.name}" if section else ""  # (no section: flags only)
             kw: dict = {"dest": f"{owner}__{f.name}", "default": None,
-                        "help": f"{p.help} ({unit}default {default}; "
-                                f"[{section}] {f.name})"}
+                        "help": f"{p.help} ({unit}default {default}{key})"}
             if hint is bool:
                 kw["action"] = argparse.BooleanOptionalAction
             elif typing.get_origin(hint) is tuple:

@@ -1,0 +1,75 @@
+"""`harness reach`: a grasp table in, one reach row per grasp out; bad input is one line
+naming the fix."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from harness.cli import main
+from harness.core.grasps import GraspSet, write_grasps
+
+LEAP_DIR = Path(__file__).resolve().parents[2] / "models" / "hands" / "leap"
+
+
+@pytest.fixture(scope="module")
+def box_csv(tmp_path_factory) -> Path:
+    """Two grasps on the built-in box (10 x 6 x 4 cm): three fingers on the +y face and
+    the thumb opposite (reachable), and the four contacts on one face."""
+    pts = np.array([[0.035, 0.03, 0], [0, 0.03, 0], [-0.035, 0.03, 0], [0, -0.03, 0]])
+    nrm = np.array([[0, 1, 0], [0, 1, 0], [0, 1, 0], [0, -1, 0]], float)
+    flat = np.array([[0.035, 0.03, 0.01], [0, 0.03, 0.01], [-0.035, 0.03, 0.01],
+                     [0, 0.03, -0.01]])
+    gs = GraspSet(np.full((2, 4), -1), np.stack([pts, flat]),
+                  np.stack([nrm, np.tile([0.0, 1.0, 0.0], (4, 1))]), object="box")
+    path = tmp_path_factory.mktemp("reach") / "box.csv"
+    write_grasps(gs, path)
+    return path
+
+
+def test_reach_writes_one_row_per_grasp(box_csv, tmp_path, capsys):
+    out = tmp_path / "reach.csv"
+    assert main(["reach", "--object", "box", "--grasps", str(box_csv), "--out", str(out),
+                 "--hand", "leap"]) == 0
+    table = pd.read_csv(out, keep_default_na=False)
+    assert list(table["grasp_id"]) == [0, 1]
+    assert table.loc[0, "reach"] == "reachable"
+    # four pads side by side on one face, the thumb's 2 cm below the middle finger's: the
+    # hand reaches them only with links inside the box or in each other
+    assert table.loc[1, "reach"] in ("link_collision", "self_collision", "unreachable")
+    said = capsys.readouterr().out
+    assert "2 grasps of box with hand leap" in said and "reachable 1" in said
+    assert main(["reach", "--object", "box", "--grasps", str(box_csv), "--out", str(out),
+                 "--hand", "leap", "--limit", "1", "--no-collision-ik"]) == 0
+    assert len(pd.read_csv(out)) == 1
+
+
+def test_fingertips_and_a_spec_path(box_csv, tmp_path):
+    out = tmp_path / "tips.csv"
+    assert main(["reach", "--object", "box", "--grasps", str(box_csv), "--out", str(out),
+                 "--hand", "fingertips"]) == 0
+    assert set(pd.read_csv(out)["reach"]) == {"reachable"}
+    mine = tmp_path / "mine"
+    shutil.copytree(LEAP_DIR, mine)
+    out = tmp_path / "mine.csv"
+    assert main(["reach", "--object", "box", "--grasps", str(box_csv), "--out", str(out),
+                 "--hand", str(mine / "hand.toml"), "--limit", "1"]) == 0
+    assert pd.read_csv(out).loc[0, "reach"] == "reachable"
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["--hand", "laep"], "unknown hand 'laep' (did you mean 'leap'?); valid: fingertips, leap"),
+    (["--hand", "nothere.toml"], "does not exist"),
+    (["--hand", "leap", "--limit", "0"], "--limit must be >= 1"),
+    (["--hand", "leap", "--pos-tol-mm", "-1"], "pos_tol_mm = -1.0 is out of range"),
+])
+def test_bad_input_is_one_line_naming_the_fix(box_csv, tmp_path, capsys, argv, needle):
+    rc = main(["reach", "--object", "box", "--grasps", str(box_csv), "--out",
+               str(tmp_path / "x.csv"), *argv])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and len(err.splitlines()) == 1 and needle in err, err
+    assert not (tmp_path / "x.csv").exists()
