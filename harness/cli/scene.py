@@ -23,6 +23,10 @@ def register(sub) -> None:
     p.add_argument("--index", type=int, required=True, help="row of the grasp (0-based)")
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--scale", type=float, default=1.0, help="mesh scale to metres (1)")
+    p.add_argument("--hand", default="fingertips",
+                   help="the hand: fingertips (the simulated scene, default) or an "
+                        "articulated one (leap, or a TOML hand spec's path) posed at the "
+                        "grasp by harness reach's search (docs/hands.md)")
     pic = p.add_argument_group("pictures (MuJoCo's offscreen renderer; headless: EGL)")
     pic.add_argument("--render", metavar="PNG", default=None,
                      help="also render the grasp after its settle phase to this PNG")
@@ -71,6 +75,10 @@ def run(args) -> int:
         raise OutputError(f"--index {args.index} is out of range: {args.grasps} has "
                           f"{len(grasps)} grasps (rows 0..{len(grasps) - 1})")
     parts = decompose(obj, CoacdParams())
+    from harness.sim.hands import get_hand
+    hand = get_hand(args.hand)
+    if hand.articulated:
+        return _hand_scene(args, hand, obj, grasps, parts)
     # Compile once before writing anything: a scene MuJoCo refuses (a sub-millimetre
     # object's inertia) is then the same one-line error as in harness shake, not a
     # traceback after the part files were written.
@@ -82,6 +90,33 @@ def run(args) -> int:
           f"point p is at p - ({com}) m); view with: python -m mujoco.viewer --mjcf {path}")
     if args.render or args.video:
         _pictures(args, obj, grasps, scene, parts)
+    return 0
+
+
+def _hand_scene(args, hand, obj, grasps, parts) -> int:
+    """--hand NAME: the hand posed at the grasp by the reach search, in a scene.xml."""
+    from harness.core.errors import OutputError
+    from harness.sim.frame import scene_frame
+    from harness.sim.hands.scene import KEY, export_hand_scene
+    from harness.sim.reach import Reacher
+    if args.render or args.video:
+        raise OutputError(f"--render / --video picture the simulated fingertips; with --hand "
+                          f"{hand.name} only scene.xml is written (drop them, or use --hand "
+                          "fingertips)")
+    i, gid = args.index, int(grasps.grasp_ids[args.index])
+    frame = scene_frame(obj, parts)
+    reacher = Reacher(hand, frame.decomposition.parts)
+    res = reacher.reach(frame.points(grasps.points[i]), grasps.normals[i], grasp_key=gid)
+    q, w = res.best.q, reacher.hm.wrist_qpos
+    path = export_hand_scene(hand, frame.decomposition.parts, q[w:w + 3], q[w + 3:w + 7],
+                             q[reacher.hm.joint_qpos], args.out,
+                             name=f"grasp_{obj.name}_{gid}_{hand.name}")
+    com = ", ".join(f"{c:.6g}" for c in obj.center_mass)
+    print(f"wrote {path}: {hand.name} at grasp {gid}, {res.status} (pads within "
+          f"{res.best.pos_mm:.2f} mm / {res.best.angle_deg:.2f} deg; fingers on contacts 0-3: "
+          f"{' '.join(res.assignment)}); origin at the centre of mass, object frame point p "
+          f"is at p - ({com}) m; view with: python -m mujoco.viewer --mjcf {path} and load "
+          f"the keyframe '{KEY}'")
     return 0
 
 

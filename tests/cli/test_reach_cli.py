@@ -73,3 +73,24 @@ def test_bad_input_is_one_line_naming_the_fix(box_csv, tmp_path, capsys, argv, n
     err = capsys.readouterr().err.strip()
     assert rc == 2 and len(err.splitlines()) == 1 and needle in err, err
     assert not (tmp_path / "x.csv").exists()
+
+
+def test_scene_with_the_hand_posed_at_the_grasp(box_csv, tmp_path, capsys):
+    """harness scene --hand leap writes a scene.xml that loads from disk; its keyframe puts
+    every pad on its contact (the box's centre of mass is its origin: scene frame = object
+    frame)."""
+    import mujoco
+    out = tmp_path / "scene"
+    assert main(["scene", "--object", "box", "--grasps", str(box_csv), "--index", "0",
+                 "--out", str(out), "--hand", "leap"]) == 0
+    assert "reachable" in capsys.readouterr().out
+    m = mujoco.MjModel.from_xml_path(str(out / "scene.xml"))
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, 0)
+    mujoco.mj_forward(m, d)
+    pads = np.array([d.site(f"{f}_pad").xpos for f in ("if", "mf", "rf", "th")])
+    contacts = np.array([[0.035, 0.03, 0], [0, 0.03, 0], [-0.035, 0.03, 0], [0, -0.03, 0]])
+    assert np.max(np.linalg.norm(pads - contacts, axis=1)) < 1e-3
+    rc = main(["scene", "--object", "box", "--grasps", str(box_csv), "--index", "0",
+               "--out", str(tmp_path / "s2"), "--hand", "leap", "--render", "x.png"])
+    assert rc == 2 and "--hand fingertips" in capsys.readouterr().err

@@ -42,8 +42,9 @@ def _where(hand) -> str:
     return f"hand {hand.name!r} ({hand.source or hand.mjcf})"
 
 
-def hand_spec(hand):
-    """The hand's MjSpec on its free wrist, with pad sites (the module docstring)."""
+def hand_spec(hand, free_wrist: bool = True):
+    """The hand's MjSpec on its free wrist, with pad sites (the module docstring);
+    ``free_wrist`` False: the mount stays fixed to the world, where the caller puts it."""
     import mujoco
     try:
         spec = mujoco.MjSpec.from_file(str(hand.mjcf))
@@ -69,7 +70,8 @@ def hand_spec(hand):
             raise ConfigError(f"{_where(hand)}: no body {name!r} in {hand.mjcf}")
     mount.pos = [0.0, 0.0, 0.0]
     mount.quat = [1.0, 0.0, 0.0, 0.0]
-    mount.add_freejoint(name=WRIST_JOINT)
+    if free_wrist:
+        mount.add_freejoint(name=WRIST_JOINT)
     for f in hand.fingers:
         if spec.site(f.pad_site) is None:
             if f.pad_pos is None:
