@@ -65,20 +65,20 @@ class ReachConfig:
                                       "than this collides", unit="mm", lo=0.0, hi=100.0)
     limit_margin_deg: float = param(3.0, "a joint this close to a range end is at its limit",
                                     unit="deg", lo=0.0, hi=90.0)
-    clearance_mm: float = param(1.0, "collision-aware IK: the clearance its rows keep",
-                                unit="mm", lo=0.0, hi=100.0)
-    collision_weight: float = param(10.0, "collision-aware IK: weight of a collision row "
-                                    "(1 = 1 mm of pad error)", lo=0.0, hi=1e6, lo_open=True)
     max_iterations: int = param(100, "least-squares iterations per IK solve", lo=1, hi=10000)
     tilt_deg: float = param(30.0, "the fixed starts: the fitted wrist and its tilts by this "
                             "angle about each palm axis", unit="deg", lo=0.0, hi=180.0)
     random_starts: int = param(4, "more wrist orientations, random from the grasp's seed "
                                "stream, once the fixed ones fail", lo=0, hi=1000)
+    random_assignments: int = param(2, "the random starts go to this many of the best "
+                                    "assignments", lo=0, hi=24)
     collision_ik: bool = param(True, "solve colliding solutions again with collision rows")
     refine: int = param(2, "collision-aware IK: at most this many colliding solutions "
                         "(shallowest first) are solved again", lo=0, hi=1000)
-    random_assignments: int = param(2, "the random starts go to this many of the best "
-                                    "assignments", lo=0, hi=24)
+    clearance_mm: float = param(1.0, "collision-aware IK: the clearance its rows keep",
+                                unit="mm", lo=0.0, hi=100.0)
+    collision_weight: float = param(10.0, "collision-aware IK: weight of a collision row "
+                                    "(1 = 1 mm of pad error)", lo=0.0, hi=1e6, lo_open=True)
 
     def __post_init__(self) -> None:
         check(self)
@@ -87,7 +87,8 @@ class ReachConfig:
 @dataclass
 class Candidate:
     """One IK solution, checked: errors (max over pads), penetrations (mm, >= 0), the
-    joints at a limit, and its status."""
+    deepest link-object pair when a link collides, else the deepest hand-hand pair
+    (``worst``), the joints at a limit, and its status."""
 
     q: np.ndarray
     assignment: tuple[int, ...]
@@ -219,15 +220,16 @@ class Reacher:
         return q
 
     # --- checks -------------------------------------------------------------------------
-    def _penetrations(self, q) -> tuple[float, float, str]:
-        """(deepest link-object penetration, deepest hand-hand one, the worst pair's
-        names): MuJoCo's contacts at ``q`` (its collision filter applies the excludes)."""
+    def _penetrations(self, q) -> tuple[float, float, str, str]:
+        """(deepest link-object penetration, deepest hand-hand one, mm, and the names of
+        those two pairs): MuJoCo's contacts at ``q`` (its collision filter applies the
+        model's excludes and parent-child filtering)."""
         import mujoco
         m, d = self.hm.model, self.ik.d
         d.qpos[:] = q
         mujoco.mj_fwdPosition(m, d)
-        link = self_ = 0.0
-        worst, depth = "", 0.0
+        depth = [0.0, 0.0]  # link-object, hand-hand
+        pair = ["", ""]
         for con in d.contact[:d.ncon]:
             g1, g2, pen = int(con.geom1), int(con.geom2), -float(con.dist) * 1e3
             if pen <= 0:
@@ -235,12 +237,13 @@ class Reacher:
             if g1 in self._object or g2 in self._object:
                 if (g2 if g1 in self._object else g1) in self._pad_geoms:
                     continue
-                link = max(link, pen)
+                kind = 0
             else:
-                self_ = max(self_, pen)
-            if pen > depth:
-                depth, worst = pen, f"{self.hm.geom_name(g1)}/{self.hm.geom_name(g2)}"
-        return link, self_, worst
+                kind = 1
+            if pen > depth[kind]:
+                depth[kind] = pen
+                pair[kind] = f"{self.hm.geom_name(g1)}/{self.hm.geom_name(g2)}"
+        return depth[0], depth[1], pair[0], pair[1]
 
     def _limits(self, q) -> tuple[str, ...]:
         margin = math.radians(self.config.limit_margin_deg)
@@ -252,10 +255,11 @@ class Reacher:
         """The candidate of solution ``q`` (the ik's targets set for ``assignment``)."""
         c = self.config
         pos, ang = self.ik.errors(q)
-        link, self_, worst = self._penetrations(q)
+        link, self_, link_pair, self_pair = self._penetrations(q)
         cand = Candidate(q=np.array(q), assignment=tuple(assignment), pos_mm=float(pos.max()),
                          angle_deg=float(ang.max()), link_mm=link, self_mm=self_,
-                         worst=worst, limits=self._limits(q))
+                         worst=link_pair if link > c.penetration_tol_mm else self_pair,
+                         limits=self._limits(q))
         tol = c.penetration_tol_mm
         if cand.pos_mm > c.pos_tol_mm or cand.angle_deg > c.angle_tol_deg:
             cand.status = "unreachable"
