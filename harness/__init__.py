@@ -46,6 +46,9 @@ _EXPORTS = {
     "ShakeConfig": "harness.sim.protocol", "shake_grasps": "harness.sim.shake",
     "settle_grasp": "harness.sim.shake", "TRIAL_COLUMNS": "harness.sim.shake",
     "disturbance_directions": "harness.sim.disturbances",
+    # articulated hands: the registry, a TOML spec, reach (docs/hands.md)
+    "get_hand": "harness.sim.hands", "load_hand_spec": "harness.sim.hands",
+    "ReachConfig": "harness.sim.reach", "reach_grasps": "harness.sim.reach",
     # experiments: one task, sweeps, reports
     "Task": "harness.experiment.tasks", "run_task": "harness.experiment.pipeline",
     "load_config": "harness.experiment.config", "ExperimentConfig": "harness.experiment.config",

@@ -316,7 +316,8 @@ class Reacher:
         feasible = [a for a in ranked if self._within_span(p, a)]
         res = ReachResult(status="unreachable", best=None, assignment=())
         n_fixed = 1 + 6 * (c.tilt_deg > 0)
-        if not feasible:  # every assignment too wide for the hand: one solve, the residual
+        out_of_span = not feasible
+        if out_of_span:  # every assignment too wide for the hand: one solve, the residual
             res.notes.append("contacts farther apart than the hand's span")
             feasible, n_fixed = ranked[:1], 1
         best: Candidate | None = None
@@ -346,7 +347,7 @@ class Reacher:
             if done:
                 break
         # 2. random wrist orientations for the best assignments so far
-        if not done and c.random_starts and len(feasible) > 0 and n_fixed > 1:
+        if not done and c.random_starts and not out_of_span:
             order = sorted(per_assignment, key=lambda a: per_assignment[a].key(c))
             for a in order[:c.random_assignments]:
                 self.ik.set_targets(p, n, a)
