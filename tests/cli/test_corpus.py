@@ -494,7 +494,13 @@ def test_in_process_cases_leave_the_process_as_they_found_it(corpus: Path, tmp_p
                  ["report", str(corpus / "unfinished_results")],
                  ["plan", "--object", "box", "--out", str(corpus)]):
         assert run_cli(argv, cwd=tmp_path).returncode == 2
-        assert _process_state() == state, argv
+        now = _process_state()
+        # A module imported for the first time here (matplotlib, PyOpenGL: which ones
+        # depends on what the worker ran before) makes its loggers; they must be untouched
+        new = {k: v for k, v in now["loggers"].items() if k not in state["loggers"]}
+        assert all(v == (logging.NOTSET, [], True, False) for v in new.values()), new
+        now["loggers"] = {k: v for k, v in now["loggers"].items() if k in state["loggers"]}
+        assert now == state, argv
 
 
 def test_corpus_has_the_issue_size():
