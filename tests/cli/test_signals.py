@@ -160,7 +160,9 @@ def test_signal_stops_everything_in_one_line_and_resume_matches(reference, tmp_p
 
 
 def test_a_live_folder_refuses_run_resume_and_overwrite(tmp_path):
-    cfg = _config(tmp_path, reps=40)  # long enough for three refusals
+    # long enough for three refusals and, after the kill, for the resumed run to be killed
+    # too: 40 repetitions (80 tasks of ~0.1 s) were sometimes all done before the SIGTERM
+    cfg = _config(tmp_path, reps=400)
     out = tmp_path / "out"
     proc = _start(_cmd(cfg, out), tmp_path / "log")
     try:
