@@ -152,14 +152,20 @@ def _distinct_rate(s: str, ts) -> dict:
     out["distinct_fc"] = int(d.sum())
     if plan.sum() > 0:
         out["distinct_fc_per_s"] = num(d.sum() / plan.sum())
-    if len(d) >= 2 and plan.sum() > 0:
-        w = resample_counts(len(d), seeded_rng(f"distinct-rate|{s}"))
-        with np.errstate(invalid="ignore", divide="ignore"):
-            r = (w @ d) / (w @ plan)
-        r = r[np.isfinite(r)]
-        if len(r):
-            out["distinct_fc_per_s_ci"] = [num(q) for q in np.quantile(r, [0.025, 0.975])]
+    out["distinct_fc_per_s_ci"] = _ratio_ci(d, plan, f"distinct-rate|{s}")
     return out
+
+
+def _ratio_ci(counts: np.ndarray, seconds: np.ndarray, tag: str) -> list:
+    """The 95 % CI of sum(counts) / sum(seconds) with the tasks resampled (seeded by
+    ``tag``); [None, None] below two tasks or without planning time."""
+    if len(counts) < 2 or not seconds.sum() > 0:
+        return [None, None]
+    w = resample_counts(len(counts), seeded_rng(tag))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        r = (w @ counts) / (w @ seconds)
+    r = r[np.isfinite(r)]
+    return [num(q) for q in np.quantile(r, [0.025, 0.975])] if len(r) else [None, None]
 
 
 def _rate_ci(s: str, plan, found_t, fc_ratio: float, capped) -> tuple[list, float | None]:
@@ -170,13 +176,7 @@ def _rate_ci(s: str, plan, found_t, fc_ratio: float, capped) -> tuple[list, floa
     if len(plan) and math.isfinite(fc_ratio):
         ok = np.isfinite(plan) & np.isfinite(found_t)
         pf, ff = plan[ok], found_t[ok] * fc_ratio
-        if len(pf) >= 2 and pf.sum() > 0:
-            w = resample_counts(len(pf), seeded_rng(f"fc-rate|{s}"))
-            with np.errstate(invalid="ignore", divide="ignore"):
-                r = (w @ ff) / (w @ pf)
-            r = r[np.isfinite(r)]
-            if len(r):
-                rate_ci = [num(q) for q in np.quantile(r, [0.025, 0.975])]
+        rate_ci = _ratio_ci(ff, pf, f"fc-rate|{s}")
         keep = ~capped[ok]
         if keep.any() and pf[keep].sum() > 0:
             uncapped = num(ff[keep].sum() / pf[keep].sum())
