@@ -25,3 +25,18 @@ def assert_arrays_close(actual: object, expected: object, rtol: float = 1e-7,
     assert_finite(actual, expected)
     np.testing.assert_allclose(np.asarray(actual, float), np.asarray(expected, float),
                                rtol=rtol, atol=atol)
+
+
+def assert_table_is_declared(doc, section: str, classes) -> None:
+    """Fail unless ``doc`` (a docs/*.md path) holds, between ``<!-- parameters [section]:
+    generated -->`` and ``<!-- end -->``, exactly harness.core.params.markdown_table of
+    ``classes``; the message carries the table to paste."""
+    from pathlib import Path
+
+    from harness.core.params import markdown_table
+    text = Path(doc).read_text()
+    begin, end = f"<!-- parameters [{section}]: generated -->", "<!-- end -->"
+    assert begin in text, f"{doc} lacks the marker {begin}"
+    got = text.split(begin, 1)[1].split(end, 1)[0].strip()
+    table = markdown_table(classes)
+    assert got == table, f"{doc}'s [{section}] table differs; regenerate it:\n{table}"

@@ -9,15 +9,10 @@ from __future__ import annotations
 from pathlib import Path
 
 from harness.analytic.metrics import ScoreConfig
-from harness.core.params import markdown_table
+from harness.core.testing import assert_table_is_declared
 
 DOC = Path(__file__).resolve().parents[2] / "docs" / "metrics.md"
 
 
 def test_the_reference_table_is_the_declaration():
-    text = DOC.read_text()
-    begin, end = "<!-- parameters [metrics]: generated -->", "<!-- end -->"
-    assert begin in text, f"docs/metrics.md lacks the marker {begin}"
-    got = text.split(begin, 1)[1].split(end, 1)[0].strip()
-    table = markdown_table([ScoreConfig])
-    assert got == table, f"docs/metrics.md's [metrics] table differs; regenerate it:\n{table}"
+    assert_table_is_declared(DOC, "metrics", [ScoreConfig])

@@ -374,10 +374,9 @@ def test_cli_flags_are_the_config_fields_with_their_defaults():
 def test_the_parameter_table_is_the_declarations():
     from pathlib import Path
 
-    from harness.core.params import markdown_table
-    text = (Path(__file__).resolve().parents[2] / "docs" / "common_grasp.md").read_text()
-    got = text.split("<!-- parameters [common_grasp]: generated -->", 1)[1]
-    assert got.split("<!-- end -->", 1)[0].strip() == markdown_table([CommonGraspConfig])
+    from harness.core.testing import assert_table_is_declared
+    assert_table_is_declared(Path(__file__).resolve().parents[2] / "docs" / "common_grasp.md",
+                             "common_grasp", [CommonGraspConfig])
 
 
 def test_cli_flags_build_the_config_the_command_runs():

@@ -8,16 +8,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from harness.core.params import markdown_table
+from harness.core.testing import assert_table_is_declared
 from harness.planners import PlanConfig
 
 DOC = Path(__file__).resolve().parents[2] / "docs" / "planners.md"
 
 
 def test_the_reference_table_is_the_declaration():
-    text = DOC.read_text()
-    begin, end = "<!-- parameters [planner]: generated -->", "<!-- end -->"
-    assert begin in text, f"docs/planners.md lacks the marker {begin}"
-    got = text.split(begin, 1)[1].split(end, 1)[0].strip()
-    table = markdown_table([PlanConfig])
-    assert got == table, f"docs/planners.md's [planner] table differs; regenerate it:\n{table}"
+    assert_table_is_declared(DOC, "planner", [PlanConfig])

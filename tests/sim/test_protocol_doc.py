@@ -63,11 +63,6 @@ def test_the_reference_tables_are_the_declarations():
     markdown_table of each section's configs: default, unit, allowed values and help come
     from the one declaration of each field (the TOML checks, the flags and --help read the
     same one). To refresh after a change: print(markdown_table(section_classes(s)))."""
-    from harness.core.params import markdown_table
-    text = DOC.read_text()
+    from harness.core.testing import assert_table_is_declared
     for section in ("simulation", "disturbances", "decomposition"):
-        table = markdown_table(section_classes(section))
-        begin, end = f"<!-- parameters [{section}]: generated -->", "<!-- end -->"
-        assert begin in text, f"docs/protocol.md lacks the marker {begin}"
-        got = text.split(begin, 1)[1].split(end, 1)[0].strip()
-        assert got == table, f"[{section}] table differs; regenerate it:\n{table}"
+        assert_table_is_declared(DOC, section, section_classes(section))
