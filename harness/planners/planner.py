@@ -12,7 +12,7 @@ with its counters in ``stats``:
   within the budget (every positively spanning 4-subset of a concurrent point's members,
   so mostly grasps sharing three of four contacts; larger than ``found`` when
   ``max_grasps`` kept a uniform subset, PlanConfig ``grasp_selection = "spread"``; the
-  name ``found_total`` before issue 29); ``time_s``: wall time of the planning loop (the
+  name ``found_total`` in older folders); ``time_s``: wall time of the planning loop (the
   budget); ``prepare_s``: cached per-sample-set preprocessing before it (medial_point);
 - ``first_iteration``, ``first_s``: the iteration (1-based: concurrent point or random
   candidate) and the planning time at which the first grasp was found (None / NaN when

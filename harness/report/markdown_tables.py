@@ -313,5 +313,5 @@ def plan_figure_table(nums: dict) -> list[str]:
         out.append(f"| {s} | " + " | ".join(cells) + " |")
     if not at:
         out += ["", "The anytime curve is not recorded: grasps.csv has no found_iteration "
-                "(a sweep before issue 29)."]
+                "(a sweep written by an older version)."]
     return out + [""]

@@ -83,7 +83,7 @@ def _case_lost_tasks(folder, rng):
 
 
 def _distinct_folder(folder, rng, subset=False):
-    """A folder as a sweep after issue 29 writes it: timings.csv with the distinct counts,
+    """A folder as a sweep of this version writes it: timings.csv with the distinct counts,
     the first-FC and K-distinct records and the coverage (two repetitions per strategy,
     so the rates have CIs), grasps.csv with found_iteration, enough_grasps = 48 set."""
     _synthetic(folder, rng, n=60)
@@ -119,7 +119,7 @@ def _case_distinct_subset(folder, rng):
 
 # case -> (sentences it must say, sentences it must not say)
 OLD_FOLDER = {"speed", "speed_enough", "speed_subset", "speed_index_sets", "first_fc",
-              "anytime"}  # none of these in a folder from before issue 29
+              "anytime"}  # none of these in a folder from an older version
 CASES = {
     _case_base: ({"metric", "metric_conditional", "hold", "eps", "speed_old",
                   "speed_uncapped", "lost", "lost_all_found", "lost_failed_tasks",
