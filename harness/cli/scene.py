@@ -32,7 +32,7 @@ def register(sub) -> None:
                      help="also render the grasp after its settle phase to this PNG")
     pic.add_argument("--video", metavar="GIF", default=None,
                      help="also run one trial and write it as an animated GIF (and its "
-                          "filmstrip next to it, .png)")
+                          "filmstrip beside it, NAME_filmstrip.png)")
     pic.add_argument("--direction", default="+fx", choices=AXIS_LABELS,
                      help="--video: the disturbance axis (default +fx; a minus sign needs =, e.g. "
                           "--direction=-tz)")
@@ -155,7 +155,8 @@ def _pictures(args, obj, grasps, scene, parts) -> None:
                 1.0 if args.direction[0] == "+" else -1.0)
             frames, res = render.film_trial(sim, u, args.magnitude, frames=args.frames)
             render.save_gif(frames, args.video)
-            strip = Path(args.video).with_suffix(".png")
+            # its own name: TRIAL.png would overwrite a --render TRIAL.png
+            strip = Path(args.video).with_name(Path(args.video).stem + "_filmstrip.png")
             render.save_png(render.filmstrip(frames), strip)
             print(f"wrote {args.video} and {strip} ({args.direction} at {args.magnitude:g} x "
                   f"grip: {res['status']})")

@@ -138,14 +138,15 @@ def test_harness_scene_renders_the_grasp_and_films_a_trial(tmp_path):
     grasps = tmp_path / "pinch.csv"
     write_grasps(GraspSet(np.full((1, 4), -1), BOX_P[None], BOX_N[None], object="box"),
                  grasps)
-    png, gif = tmp_path / "settled.png", tmp_path / "trial.gif"
+    # one stem for both: the filmstrip must not overwrite the settled picture
+    png, gif = tmp_path / "trial.png", tmp_path / "trial.gif"
     assert main(["scene", "--object", "box", "--grasps", str(grasps), "--index", "0",
                  "--out", str(tmp_path / "scene"), "--render", str(png), "--video", str(gif),
                  "--direction=-fx", "--magnitude", "0.5", "--frames", "3"]) == 0
     with Image.open(png) as im:
         assert im.size == (480, 360)
     assert _gif_seconds(gif) == pytest.approx(3 * 0.25)
-    with Image.open(gif.with_suffix(".png")) as strip:
+    with Image.open(tmp_path / "trial_filmstrip.png") as strip:
         assert strip.size[0] > 3 * strip.size[1]
     assert main(["scene", "--object", "box", "--grasps", str(grasps), "--index", "0",
                  "--out", str(tmp_path / "s2"), "--video", str(tmp_path / "t.mp4")]) != 0
